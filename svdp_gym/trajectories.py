@@ -1,0 +1,464 @@
+"""Reference trajectories of thesis chapter 4, sampled on the 1 kHz control grid.
+
+The thesis prints the trajectories only as figures (4.1, 4.4): strokes 100 -> 650 mm and
+back (positive, starts at 100 mm) or 650 -> 100 mm and back (negative, starts at 650 mm),
+cruise speed 2500 rpm at 100 % pump efficiency, i.e. 2500/60 * D_p / A_p = 187.5 mm/s.
+Blend and dwell times are not printed, so they are keyword parameters whose defaults are
+fixed here once and for all (change them only by passing arguments):
+
+* ``blend_time_s = 0.8``: 0 -> 187.5 mm/s along a 5th-order smoothstep in 0.8 s (peak
+  acceleration 15/8 * v / T = 0.44 m/s^2). A linear closed-loop simulation of G_s+ with the
+  conservative positive controller on this stroke gives 16.2 / 37.6 mm/s rms / max velocity
+  error, next to the thesis' 15.44 / 38 mm/s (section 7.1.3); see tests.
+* ``initial_dwell_s = 1.0``: the lab text (section 8.3) has the system at rest "during the
+  first second", and with 1 s the positive stroke (3.73 s long) decelerates during
+  3.93-4.73 s, where the thesis sees its cavitation undershoot at 4.4 s "near the end of
+  the positive stroke".
+* ``middle_dwell_s = 1.0`` at the far end, ``final_dwell_s = 0.5`` back at the start.
+
+Quintic trajectories have continuous velocity and acceleration (the smoothstep's
+derivative also vanishes at the blend ends, so even the jerk is finite). Ramp trajectories
+use the same strokes, speed and dwells with velocity steps (so each stroke lasts
+(high - low) / v = 2.93 s, 0.8 s shorter than the quintic one); their reported
+acceleration is 0 everywhere, because the true acceleration is a Dirac impulse at the
+steps and a finite-difference spike (v / dt = 187.5 m/s^2) would be meaningless as a
+feed-forward or observation signal.
+
+``Trajectory.evaluation_window`` is the sample range [start, stop) over which the
+direction's metrics are computed, "the direction's part of the trajectory" of section
+7.1.3: for a positive trajectory the positive-velocity stroke from the first moving sample
+until the return stroke starts (the stroke plus the dwell at the far end, so the settling
+after the stroke counts); for a negative one the same with the negative stroke; for a
+"full" (both directions, direction 0) or user trajectory the whole trajectory.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+STROKE_M = 0.863
+"""Cylinder stroke L_c (appendix A); reference positions must lie in [0, STROKE_M]."""
+DT_S = 1e-3
+"""Control period Ts of chapter 8."""
+CRUISE_SPEED_M_S = 0.1875
+"""2500 rpm * 28 cm^3/rev / 6.2e-3 m^2 at 100 % efficiency (chapter 4)."""
+LOW_M = 0.100
+HIGH_M = 0.650
+BLEND_TIME_S = 0.8
+INITIAL_DWELL_S = 1.0
+MIDDLE_DWELL_S = 1.0
+FINAL_DWELL_S = 0.5
+
+KINDS = ("quintic", "ramp")
+STARTS = ("100mm", "650mm")
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """A reference sampled every ``dt_s`` from t = 0; arrays are read-only float64."""
+
+    time_s: np.ndarray
+    position_m: np.ndarray
+    velocity_m_s: np.ndarray
+    acceleration_m_s2: np.ndarray
+    evaluation_window: tuple[int, int]
+    direction: int
+    name: str
+    dt_s: float = DT_S
+    _final: tuple[float, float, float] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        _check_positive_float("dt_s", self.dt_s)
+        arrays = {}
+        for key in ("time_s", "position_m", "velocity_m_s", "acceleration_m_s2"):
+            arr = np.array(getattr(self, key), dtype=np.float64)  # copy: the caller keeps theirs
+            if arr.ndim != 1:
+                raise ValueError(f"{key} must be 1-D, got shape {arr.shape}")
+            if arr.size < 2:
+                raise ValueError(f"{key} must have at least 2 samples, got {arr.size}")
+            if not np.all(np.isfinite(arr)):
+                raise ValueError(f"{key} must be finite")
+            arr.flags.writeable = False
+            arrays[key] = arr
+        n = arrays["time_s"].size
+        for key, arr in arrays.items():
+            if arr.size != n:
+                raise ValueError(f"{key} has {arr.size} samples, time_s has {n}: lengths must match")
+        t = arrays["time_s"]
+        if abs(t[0]) > 1e-9 or np.max(np.abs(np.diff(t) - self.dt_s)) > 1e-6 * self.dt_s + 1e-12:
+            raise ValueError(f"time_s must start at 0 and be spaced by dt_s = {self.dt_s} s")
+        pos = arrays["position_m"]
+        if pos.min() < 0.0 or pos.max() > STROKE_M:
+            raise ValueError(
+                f"position_m must lie in [0, {STROKE_M}] m, got [{pos.min():.4f}, {pos.max():.4f}]"
+            )
+        if isinstance(self.direction, bool) or not isinstance(self.direction, (int, np.integer)):
+            raise TypeError(f"direction must be an int in (-1, 0, 1), got {self.direction!r}")
+        if int(self.direction) not in (-1, 0, 1):
+            raise ValueError(f"direction must be -1, 0 or +1, got {self.direction}")
+        window = tuple(self.evaluation_window)
+        if len(window) != 2 or not all(isinstance(i, (int, np.integer)) for i in window):
+            raise TypeError(f"evaluation_window must be a tuple of two ints, got {self.evaluation_window!r}")
+        start, stop = int(window[0]), int(window[1])
+        if not 0 <= start < stop <= n:
+            raise ValueError(f"evaluation_window must satisfy 0 <= start < stop <= {n}, got {window}")
+        if not isinstance(self.name, str):
+            raise TypeError(f"name must be a str, got {type(self.name).__name__}")
+        for key, arr in arrays.items():
+            object.__setattr__(self, key, arr)
+        object.__setattr__(self, "direction", int(self.direction))
+        object.__setattr__(self, "evaluation_window", (start, stop))
+        object.__setattr__(self, "dt_s", float(self.dt_s))
+        object.__setattr__(self, "_final", (float(pos[-1]), 0.0, 0.0))
+
+    def __len__(self) -> int:
+        return int(self.time_s.size)
+
+    @property
+    def duration_s(self) -> float:
+        """Time of the last sample."""
+        return float(self.time_s[-1])
+
+    def sample(self, k: int) -> tuple[float, float, float]:
+        """(position, velocity, acceleration) at step k; after the end hold the final position at rest."""
+        if k < 0:
+            raise ValueError(f"k must be >= 0, got {k}")
+        if k >= self.time_s.size:
+            return self._final
+        return (float(self.position_m[k]), float(self.velocity_m_s[k]), float(self.acceleration_m_s2[k]))
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Trajectory):
+            return NotImplemented
+        return (
+            self.name == other.name
+            and self.direction == other.direction
+            and self.evaluation_window == other.evaluation_window
+            and self.dt_s == other.dt_s
+            and all(
+                np.array_equal(getattr(self, k), getattr(other, k))
+                for k in ("time_s", "position_m", "velocity_m_s", "acceleration_m_s2")
+            )
+        )
+
+
+# ----------------------------------------------------------------------------- helpers
+
+
+def _check_positive_float(name: str, value: Any, allow_zero: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
+    value = float(value)
+    if not math.isfinite(value) or value < 0.0 or (value == 0.0 and not allow_zero):
+        bound = ">= 0" if allow_zero else "> 0"
+        raise ValueError(f"{name} must be finite and {bound}, got {value}")
+    return value
+
+
+def _check_direction(direction: Any, accepted: tuple[int, ...] = (1, -1)) -> int:
+    if isinstance(direction, bool) or not isinstance(direction, (int, np.integer)):
+        raise TypeError(f"direction must be an int in {accepted}, got {direction!r}")
+    if int(direction) not in accepted:
+        raise ValueError(f"direction must be one of {accepted}, got {direction}")
+    return int(direction)
+
+
+def _smoothstep(u: np.ndarray) -> np.ndarray:
+    u = np.clip(u, 0.0, 1.0)
+    return u**3 * (10.0 - 15.0 * u + 6.0 * u * u)
+
+
+def _smoothstep_rate(u: np.ndarray) -> np.ndarray:
+    inside = (u > 0.0) & (u < 1.0)
+    u = np.clip(u, 0.0, 1.0)
+    return np.where(inside, 30.0 * u * u * (1.0 - u) ** 2, 0.0)
+
+
+def _smoothstep_integral(u: np.ndarray) -> np.ndarray:
+    """Integral of the smoothstep from 0 to u (u - 1/2 once the blend is over)."""
+    uc = np.clip(u, 0.0, 1.0)
+    inside = uc**4 * (2.5 - 3.0 * uc + uc * uc)
+    return np.where(u >= 1.0, u - 0.5, inside)
+
+
+def _check_geometry(low_m: float, high_m: float, cruise_speed_m_s: float) -> None:
+    low_m = float(low_m)
+    high_m = float(high_m)
+    if not (0.0 <= low_m < high_m <= STROKE_M):
+        raise ValueError(f"low_m and high_m must satisfy 0 <= low_m < high_m <= {STROKE_M} m, got {low_m}, {high_m}")
+    _check_positive_float("cruise_speed_m_s", cruise_speed_m_s)
+
+
+def _build(
+    kind: str,
+    first_sign: int,
+    direction: int,
+    *,
+    blend_time_s: float,
+    initial_dwell_s: float,
+    middle_dwell_s: float,
+    final_dwell_s: float,
+    cruise_speed_m_s: float,
+    low_m: float,
+    high_m: float,
+    dt_s: float,
+) -> Trajectory:
+    """Two strokes (first_sign, then -first_sign) with dwells, evaluated analytically on the grid."""
+    dt_s = _check_positive_float("dt_s", dt_s)
+    initial_dwell_s = _check_positive_float("initial_dwell_s", initial_dwell_s, allow_zero=True)
+    middle_dwell_s = _check_positive_float("middle_dwell_s", middle_dwell_s, allow_zero=True)
+    final_dwell_s = _check_positive_float("final_dwell_s", final_dwell_s, allow_zero=True)
+    _check_geometry(low_m, high_m, cruise_speed_m_s)
+    v = float(cruise_speed_m_s)
+    length = float(high_m) - float(low_m)
+    if kind == "quintic":
+        blend = _check_positive_float("blend_time_s", blend_time_s)
+        if blend > length / v:
+            raise ValueError(
+                f"blend_time_s must be in (0, {length / v:.4f}] s (stroke / cruise speed), got {blend}"
+            )
+        stroke_s = length / v + blend  # accelerate, cruise, decelerate: v * (blend + cruise) = length
+    else:
+        blend = 0.0
+        stroke_s = length / v
+    t1 = initial_dwell_s
+    t2 = t1 + stroke_s + middle_dwell_s
+    total = t2 + stroke_s + final_dwell_s
+    n = int(math.floor(total / dt_s + 1e-9)) + 1
+    t = np.arange(n) * dt_s
+    x0 = float(low_m) if first_sign > 0 else float(high_m)
+    pos = np.full(n, x0)
+    vel = np.zeros(n)
+    acc = np.zeros(n)
+    for start, sign in ((t1, first_sign), (t2, -first_sign)):
+        tau = t - start
+        if kind == "quintic":
+            u_up = tau / blend
+            u_down = (tau - (stroke_s - blend)) / blend
+            pos += sign * v * blend * (_smoothstep_integral(u_up) - _smoothstep_integral(u_down))
+            vel += sign * v * (_smoothstep(u_up) - _smoothstep(u_down))
+            acc += sign * v / blend * (_smoothstep_rate(u_up) - _smoothstep_rate(u_down))
+        else:
+            pos += sign * v * np.clip(tau, 0.0, stroke_s)
+            vel += np.where((tau >= 0.0) & (tau < stroke_s), sign * v, 0.0)
+    np.clip(pos, float(low_m), float(high_m), out=pos)  # rounding only: the analytic path stays inside
+    if direction == 0:
+        window = (0, n)
+    else:
+        start_k = int(math.ceil(t1 / dt_s - 1e-9))
+        stop_k = int(math.ceil(t2 / dt_s - 1e-9))
+        window = (start_k, stop_k) if direction == first_sign else (stop_k, n)
+    if direction == 0:
+        name = f"full_{kind}_{'100mm' if first_sign > 0 else '650mm'}"
+    else:
+        name = f"{'positive' if direction > 0 else 'negative'}_{kind}"
+    return Trajectory(t, pos, vel, acc, window, direction, name, dt_s)
+
+
+def quintic(
+    direction: int,
+    *,
+    blend_time_s: float = BLEND_TIME_S,
+    initial_dwell_s: float = INITIAL_DWELL_S,
+    middle_dwell_s: float = MIDDLE_DWELL_S,
+    final_dwell_s: float = FINAL_DWELL_S,
+    cruise_speed_m_s: float = CRUISE_SPEED_M_S,
+    low_m: float = LOW_M,
+    high_m: float = HIGH_M,
+    dt_s: float = DT_S,
+) -> Trajectory:
+    """Positive (+1: 100 -> 650 -> 100 mm) or negative (-1: 650 -> 100 -> 650 mm) quintic trajectory.
+
+    Each stroke: smoothstep blend 0 -> v, cruise, blend v -> 0, exactly high - low long.
+    The evaluation window is the direction's stroke plus the dwell after it.
+    """
+    d = _check_direction(direction)
+    return _build(
+        "quintic", d, d, blend_time_s=blend_time_s, initial_dwell_s=initial_dwell_s,
+        middle_dwell_s=middle_dwell_s, final_dwell_s=final_dwell_s,
+        cruise_speed_m_s=cruise_speed_m_s, low_m=low_m, high_m=high_m, dt_s=dt_s,
+    )
+
+
+def ramp(
+    direction: int,
+    *,
+    initial_dwell_s: float = INITIAL_DWELL_S,
+    middle_dwell_s: float = MIDDLE_DWELL_S,
+    final_dwell_s: float = FINAL_DWELL_S,
+    cruise_speed_m_s: float = CRUISE_SPEED_M_S,
+    low_m: float = LOW_M,
+    high_m: float = HIGH_M,
+    dt_s: float = DT_S,
+) -> Trajectory:
+    """Ramp trajectory: the quintic strokes with velocity steps; reported acceleration is 0."""
+    d = _check_direction(direction)
+    return _build(
+        "ramp", d, d, blend_time_s=0.0, initial_dwell_s=initial_dwell_s,
+        middle_dwell_s=middle_dwell_s, final_dwell_s=final_dwell_s,
+        cruise_speed_m_s=cruise_speed_m_s, low_m=low_m, high_m=high_m, dt_s=dt_s,
+    )
+
+
+def full(kind: str = "quintic", start: str = "100mm", **kwargs: Any) -> Trajectory:
+    """Both directions in one episode (direction 0, window = everything).
+
+    start "100mm": 100 -> 650 mm, dwell, back to 100 mm; "650mm": the opposite. Keyword
+    arguments are those of :func:`quintic` / :func:`ramp`.
+    """
+    if kind not in KINDS:
+        raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
+    if start not in STARTS:
+        raise ValueError(f"start must be one of {STARTS}, got {start!r}")
+    if kind == "ramp" and "blend_time_s" in kwargs:
+        raise TypeError("blend_time_s applies to kind='quintic' only")
+    params: dict[str, Any] = dict(
+        blend_time_s=BLEND_TIME_S, initial_dwell_s=INITIAL_DWELL_S, middle_dwell_s=MIDDLE_DWELL_S,
+        final_dwell_s=FINAL_DWELL_S, cruise_speed_m_s=CRUISE_SPEED_M_S, low_m=LOW_M, high_m=HIGH_M, dt_s=DT_S,
+    )
+    unknown = set(kwargs) - set(params)
+    if unknown:
+        raise TypeError(f"unknown keyword arguments {sorted(unknown)}; accepted: {sorted(params)}")
+    params.update(kwargs)
+    if kind == "ramp":
+        params["blend_time_s"] = 0.0
+    return _build(kind, 1 if start == "100mm" else -1, 0, **params)
+
+
+# ----------------------------------------------------------------------------- user trajectories
+
+
+def from_arrays(
+    time_s: Any,
+    position_m: Any,
+    velocity_m_s: Any = None,
+    acceleration_m_s2: Any = None,
+    dt_s: float = DT_S,
+    *,
+    direction: int = 0,
+    name: str = "custom",
+) -> Trajectory:
+    """Resample a user trajectory (any strictly increasing times) onto the dt_s grid.
+
+    Times are shifted to start at 0; the grid ends at the last whole step inside the data.
+    Missing velocity / acceleration come from np.gradient on the user's own samples (second
+    order, non-uniform spacing allowed) and are then interpolated linearly like the position.
+    The evaluation window is the whole trajectory.
+    """
+    dt_s = _check_positive_float("dt_s", dt_s)
+    t = _as_1d("time_s", time_s)
+    x = _as_1d("position_m", position_m)
+    if x.size != t.size:
+        raise ValueError(f"position_m has {x.size} samples, time_s has {t.size}: lengths must match")
+    if np.any(np.diff(t) <= 0.0):
+        raise ValueError("time_s must be strictly increasing")
+    v = np.gradient(x, t) if velocity_m_s is None else _as_1d("velocity_m_s", velocity_m_s)
+    a = np.gradient(v, t) if acceleration_m_s2 is None else _as_1d("acceleration_m_s2", acceleration_m_s2)
+    for key, arr in (("velocity_m_s", v), ("acceleration_m_s2", a)):
+        if arr.size != t.size:
+            raise ValueError(f"{key} has {arr.size} samples, time_s has {t.size}: lengths must match")
+    t = t - t[0]
+    n = int(math.floor(t[-1] / dt_s + 1e-9)) + 1
+    if n < 2:
+        raise ValueError(f"time_s must span at least one step dt_s = {dt_s} s, spans {t[-1]} s")
+    grid = np.arange(n) * dt_s
+    return Trajectory(
+        grid, np.interp(grid, t, x), np.interp(grid, t, v), np.interp(grid, t, a),
+        (0, n), _check_direction(direction, (-1, 0, 1)), name, dt_s,
+    )
+
+
+def from_callable(
+    fn: Callable[[float], tuple[float, float, float]],
+    duration_s: float,
+    dt_s: float = DT_S,
+    *,
+    direction: int = 0,
+    name: str = "callable",
+) -> Trajectory:
+    """Sample fn(t) -> (position, velocity, acceleration) at t = 0, dt_s, ... <= duration_s."""
+    if not callable(fn):
+        raise TypeError(f"fn must be callable, got {type(fn).__name__}")
+    duration_s = _check_positive_float("duration_s", duration_s)
+    dt_s = _check_positive_float("dt_s", dt_s)
+    n = int(math.floor(duration_s / dt_s + 1e-9)) + 1
+    if n < 2:
+        raise ValueError(f"duration_s must be >= dt_s = {dt_s} s, got {duration_s}")
+    grid = np.arange(n) * dt_s
+    values = np.empty((n, 3))
+    for k, tk in enumerate(grid):
+        out = fn(float(tk))
+        if len(out) != 3:
+            raise ValueError(f"fn(t) must return (position, velocity, acceleration), got {len(out)} values")
+        values[k] = out
+    return Trajectory(
+        grid, values[:, 0], values[:, 1], values[:, 2], (0, n),
+        _check_direction(direction, (-1, 0, 1)), name, dt_s,
+    )
+
+
+def _as_1d(name: str, value: Any) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"{name} must be a 1-D array of real numbers") from exc
+    if arr.ndim != 1 or arr.size < 2:
+        raise ValueError(f"{name} must be 1-D with at least 2 samples, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite")
+    return arr
+
+
+_ARRAY_KEYS = ("time_s", "position_m", "velocity_m_s", "acceleration_m_s2", "dt_s")
+
+
+def make_trajectory(spec: Any, direction: int, start: str | None = None) -> Trajectory:
+    """Build the episode reference from a config value.
+
+    spec: "quintic" | "ramp" | a Trajectory | (fn, duration_s) | a dict with time_s,
+    position_m and optionally velocity_m_s, acceleration_m_s2, dt_s. direction +1 / -1
+    selects the positive / negative trajectory, 0 the full one (both directions).
+    start: "100mm" or "650mm"; for the full trajectory it picks the start (default
+    "100mm"), for +1 / -1 it must match (100mm / 650mm) if given, and for user
+    trajectories it is checked against the first position (1 mm tolerance).
+    A Trajectory keeps its own direction; passing a different one raises ValueError.
+    """
+    d = _check_direction(direction, (-1, 0, 1))
+    if start is not None and start not in STARTS:
+        raise ValueError(f"start must be one of {STARTS} or None, got {start!r}")
+    if isinstance(spec, str):
+        if spec not in KINDS:
+            raise ValueError(f"spec must be one of {KINDS}, a Trajectory, (fn, duration_s) or a dict; got {spec!r}")
+        if d == 0:
+            return full(spec, start or "100mm")
+        expected = "100mm" if d > 0 else "650mm"
+        if start is not None and start != expected:
+            raise ValueError(f"direction {d:+d} starts at {expected}, got start={start!r}")
+        return quintic(d) if spec == "quintic" else ramp(d)
+    if isinstance(spec, Trajectory):
+        if spec.direction != d:
+            raise ValueError(f"direction {d} does not match the Trajectory's direction {spec.direction}")
+        traj = spec
+    elif isinstance(spec, tuple):
+        if len(spec) != 2 or not callable(spec[0]):
+            raise TypeError("a callable spec must be given as (fn, duration_s)")
+        traj = from_callable(spec[0], spec[1], direction=d)
+    elif isinstance(spec, Mapping):
+        unknown = set(spec) - set(_ARRAY_KEYS)
+        if unknown or "time_s" not in spec or "position_m" not in spec:
+            raise ValueError(f"a dict spec needs time_s and position_m, optional keys {_ARRAY_KEYS[2:]}; got {sorted(spec)}")
+        traj = from_arrays(**spec, direction=d)
+    elif callable(spec):
+        raise TypeError("a callable spec must be given as (fn, duration_s)")
+    else:
+        raise TypeError(
+            f"spec must be one of {KINDS}, a Trajectory, (fn, duration_s) or a dict; got {type(spec).__name__}"
+        )
+    if start is not None:
+        x0 = 0.100 if start == "100mm" else 0.650
+        if abs(traj.position_m[0] - x0) > 1e-3:
+            raise ValueError(f"start={start!r} but the trajectory starts at {traj.position_m[0] * 1e3:.1f} mm")
+    return traj
