@@ -1,0 +1,346 @@
+"""Thesis baseline controllers: design figures (SPEC section 5), discretisation, policy API."""
+from __future__ import annotations
+
+import pickle
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy import signal
+
+import baselines
+from baselines.controllers import (
+    CONTROLLER_DESIGNS,
+    SERVO_LIMIT_RAD_S,
+    BlendedController,
+    CascadeController,
+    ControllerDesign,
+    discretise,
+)
+from baselines.design import (
+    THESIS_PLANTS,
+    design_figures,
+    discrete_vs_continuous,
+    loop_figures,
+    quintic_stroke,
+    simulate_linear,
+    tune_anti_windup,
+)
+from svdp_gym.observation import INDEX, SCALES, SIZE
+
+# --------------------------------------------------------------------------------------
+# Design figures vs SPEC section 5 / chapter 7
+# --------------------------------------------------------------------------------------
+
+GM_TOL_DB, PM_TOL_DEG, BW_TOL = 1.5, 5.0, 0.15
+
+# (design, loop, attribute, published value, kind)
+PUBLISHED = [
+    ("conservative_positive", "velocity", "gain_margin_db", 11.0, "gm"),
+    ("conservative_positive", "velocity", "phase_margin_deg", 57.6, "pm"),
+    ("conservative_positive", "velocity", "bandwidth_rad_s", 18.65, "bw"),
+    ("conservative_positive", "position", "bandwidth_rad_s", 11.54, "bw"),
+    ("conservative_negative", "velocity", "gain_margin_db", 10.0, "gm"),
+    ("conservative_negative", "velocity", "phase_margin_deg", 58.2, "pm"),
+    ("conservative_negative", "velocity", "bandwidth_rad_s", 34.77, "bw"),
+    ("conservative_negative", "position", "gain_margin_db", 10.0, "gm"),  # section 7.2.4
+    ("conservative_negative", "position", "phase_margin_deg", 63.4, "pm"),
+    ("conservative_negative", "position", "bandwidth_rad_s", 17.34, "bw"),
+    ("conservative_negative", "pressure", "gain_crossover_rad_s", 6.1, "bw"),
+    ("conservative_negative", "pressure", "bandwidth_rad_s", 6.2, "bw"),
+    ("high_performance_positive", "velocity", "phase_margin_deg", 52.1, "pm"),
+    ("high_performance_positive", "velocity", "gain_crossover_rad_s", 68.9, "bw"),
+    ("high_performance_positive", "velocity", "bandwidth_rad_s", 108.6, "bw"),
+    ("high_performance_positive", "position", "gain_crossover_rad_s", 10.9, "bw"),
+    ("high_performance_positive", "position", "bandwidth_rad_s", 13.5, "bw"),
+    ("high_performance_negative", "velocity", "phase_margin_deg", 52.1, "pm"),
+    ("high_performance_negative", "velocity", "gain_crossover_rad_s", 111.0, "bw"),
+    ("high_performance_negative", "velocity", "bandwidth_rad_s", 174.3, "bw"),
+    ("high_performance_negative", "position", "gain_crossover_rad_s", 17.4, "bw"),
+    ("high_performance_negative", "pressure", "gain_crossover_rad_s", 17.4, "bw"),
+]
+
+
+@pytest.fixture(scope="module")
+def figures():
+    return {name: design_figures(name) for name in CONTROLLER_DESIGNS}
+
+
+@pytest.mark.parametrize("name,loop,attr,published,kind", PUBLISHED)
+def test_design_figures_match_thesis(figures, name, loop, attr, published, kind):
+    value = getattr(getattr(figures[name], loop), attr)
+    if kind == "gm":
+        assert abs(value - published) <= GM_TOL_DB
+    elif kind == "pm":
+        assert abs(value - published) <= PM_TOL_DEG
+    else:
+        assert abs(value / published - 1.0) <= BW_TOL
+
+
+@pytest.mark.parametrize("name,wn", [("high_performance_positive", 58.1), ("high_performance_negative", None)])
+def test_active_damping_gives_zeta_0_71(figures, name, wn):
+    f = figures[name]
+    assert abs(f.damped_damping_ratio - 1.0 / np.sqrt(2.0)) < 0.03  # section 7.3.1 design goal
+    if wn is not None:
+        assert abs(f.damped_natural_frequency_rad_s / wn - 1.0) < 0.02
+
+
+def test_undamped_plants_match_chapter_5(figures):
+    assert figures["conservative_positive"].damped_natural_frequency_rad_s == pytest.approx(2 * np.pi * 8.07, rel=0.01)
+    assert figures["conservative_positive"].damped_damping_ratio == pytest.approx(0.11, abs=0.01)
+    assert figures["conservative_negative"].damped_natural_frequency_rad_s == pytest.approx(84.2, rel=0.01)
+    assert figures["conservative_negative"].damped_damping_ratio == pytest.approx(0.138, abs=0.005)
+
+
+def test_plant_can_be_passed_as_lti_or_tuple():
+    """A linear model from elsewhere plugs in as (num, den) or scipy lti."""
+    design = CONTROLLER_DESIGNS["conservative_positive"]
+    ref = design_figures(design)
+    for plant in (signal.lti([1.8], [1.0, 11.4, 2569.0]), ((1.8,), (1.0, 11.4, 2569.0))):
+        f = design_figures(design, plant)
+        assert f.velocity.gain_margin_db == pytest.approx(ref.velocity.gain_margin_db, abs=1e-6)
+        assert f.position.bandwidth_rad_s == pytest.approx(ref.position.bandwidth_rad_s, rel=1e-6)
+    with pytest.raises(ValueError, match="design must be one of"):
+        design_figures("pid")
+
+
+def test_loop_figures_known_case():
+    # L = 1 / (s (s+1)^2): GM = 20 log10(2) = 6.02 dB at 1 rad/s
+    f = loop_figures(((1.0,), (1.0, 2.0, 1.0, 0.0)))
+    assert f.gain_margin_db == pytest.approx(6.0206, abs=1e-3)
+    assert f.phase_crossover_rad_s == pytest.approx(1.0, rel=1e-4)
+
+
+# --------------------------------------------------------------------------------------
+# Discretisation (section 8.1)
+# --------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("name", list(CONTROLLER_DESIGNS))
+def test_discrete_matches_continuous_below_100_rad_s(name):
+    r = discrete_vs_continuous(name, w=np.logspace(-1, 2, 300))
+    assert np.max(np.abs(r["magnitude_ratio_error"])) < 0.02
+    assert np.max(np.abs(r["phase_error_deg"])) < 2.0
+
+
+@pytest.mark.parametrize("name", list(CONTROLLER_DESIGNS))
+def test_split_realisation_equals_tustin_of_whole_controller(name):
+    d = CONTROLLER_DESIGNS[name]
+    num_z, den_z, _ = signal.cont2discrete((d.velocity_num, d.velocity_den), 1e-3, method="bilinear")
+    parts = discretise(d)
+    z = np.exp(1j * np.logspace(-1, 3.4, 50) * 1e-3)
+    whole = np.polyval(np.squeeze(num_z), z) / np.polyval(den_z, z)
+    split = parts.proportional + (np.polyval(*[parts.filter_tf[0]], z) / np.polyval(parts.filter_tf[1], z)) * (
+        np.polyval(parts.integrator_tf[0], z) / np.polyval(parts.integrator_tf[1], z))
+    np.testing.assert_allclose(split, whole, rtol=1e-6)
+
+
+def test_eq_8_2_coefficients():
+    d = CONTROLLER_DESIGNS["conservative_positive"]
+    num_z, den_z, _ = signal.cont2discrete((d.velocity_num, d.velocity_den), 1e-3, method="bilinear")
+    np.testing.assert_allclose(np.squeeze(num_z), [1.9e-3, 5.7e-3, 5.7e-3, 1.9e-3], rtol=0.03)
+    np.testing.assert_allclose(den_z, [1.0, -2.9, 2.9, -0.9], atol=0.05)
+
+
+# --------------------------------------------------------------------------------------
+# Linear closed loop: feed-forward form, K_t
+# --------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("blend_s,rms,peak", [(0.8, 16.1, 37.8), (1.0, 11.8, 24.3)])
+def test_conservative_positive_ramp_error_matches_spec_section_4(blend_s, rms, peak):
+    """The thesis' feed-forward (v_ref into the velocity setpoint) gives the SPEC's errors."""
+    x, v = quintic_stroke(blend_s=blend_s)
+    out = simulate_linear(CascadeController(CONTROLLER_DESIGNS["conservative_positive"]), THESIS_PLANTS["positive"], x, v)
+    err = v - out["velocity"]
+    assert 1e3 * np.sqrt(np.mean(err ** 2)) == pytest.approx(rms, rel=0.05)
+    assert 1e3 * np.max(np.abs(err)) == pytest.approx(peak, rel=0.05)
+
+
+@pytest.mark.parametrize("name,published_nonlinear", [
+    ("conservative_negative", 8.0), ("high_performance_positive", 2.45), ("high_performance_negative", 1.27)])
+def test_linear_errors_below_published_nonlinear(name, published_nonlinear):
+    d = CONTROLLER_DESIGNS[name]
+    sign = 1.0 if d.direction == "positive" else -1.0
+    x, v = quintic_stroke(blend_s=0.8)
+    out = simulate_linear(CascadeController(d), THESIS_PLANTS[d.direction], sign * x, sign * v)
+    assert 1e3 * np.sqrt(np.mean((sign * v - out["velocity"]) ** 2)) < published_nonlinear
+
+
+@pytest.mark.parametrize("name", list(CONTROLLER_DESIGNS))
+def test_anti_windup_default_is_near_the_tuned_optimum(name):
+    d = CONTROLLER_DESIGNS[name]
+    candidates = np.array([0.0, d.anti_windup_gain, *np.geomspace(2e-4, 4e-3, 6)])
+    _, rms = tune_anti_windup(d, candidates)
+    assert rms[1] < rms[0]  # anti-windup helps after the saturating step
+    assert rms[1] <= 1.02 * rms.min()
+
+
+# --------------------------------------------------------------------------------------
+# Policy API
+# --------------------------------------------------------------------------------------
+
+ALL = [(n, d) for n in ("conservative", "high_performance") for d in ("positive", "negative", "full")] + [("blended", "full")]
+
+
+def _obs(n=1, **phys):
+    obs = np.zeros((n, SIZE), dtype=np.float32)
+    obs[:, INDEX["position"]] = 0.375 / SCALES[INDEX["position"]]
+    obs[:, INDEX["reference_position"]] = 0.375 / SCALES[INDEX["reference_position"]]
+    for k, v in phys.items():
+        obs[:, INDEX[k]] = np.asarray(v) / SCALES[INDEX[k]]
+    return obs
+
+
+def test_available_and_unknown_name():
+    assert baselines.available() == ["conservative", "high_performance", "blended"]
+    with pytest.raises(ValueError, match="conservative.*high_performance.*blended"):
+        baselines.make("pid", "positive")
+    with pytest.raises(ValueError, match="full"):
+        baselines.make("blended", "positive")
+    with pytest.raises(ValueError, match="positive"):
+        baselines.make("conservative", "up")
+
+
+@pytest.mark.parametrize("name,direction", ALL)
+def test_predict_shapes_and_dtypes(name, direction):
+    policy = baselines.make(name, direction)
+    a, state = policy.predict(_obs(1)[0])
+    assert a.shape == (2,) and a.dtype == np.float32
+    a, state = policy.predict(_obs(4), state=None, episode_start=np.ones(4, dtype=bool))
+    assert a.shape == (4, 2) and a.dtype == np.float32
+    assert state.shape[0] == 4
+    a2, state2 = policy.predict(_obs(4), state=state, episode_start=np.zeros(4, dtype=bool), deterministic=True)
+    assert a2.shape == (4, 2) and state2.shape == state.shape
+    with pytest.raises(ValueError, match="observation"):
+        policy.predict(np.zeros(15, dtype=np.float32))
+    with pytest.raises(ValueError, match="finite"):
+        policy.predict(np.full(SIZE, np.nan, dtype=np.float32))
+
+
+@pytest.mark.parametrize("name,direction", ALL)
+def test_actions_bounded_and_finite_on_random_observations(name, direction):
+    rng = np.random.default_rng(0)
+    policy = baselines.make(name, direction)
+    state = None
+    for k in range(300):
+        obs = rng.normal(0.0, 3.0, size=(8, SIZE)).astype(np.float32)
+        a, state = policy.predict(obs, state=state, episode_start=rng.random(8) < 0.05)
+        assert np.all(np.isfinite(a)) and np.all(np.abs(a) <= 1.0)
+        assert np.all(np.isfinite(state))
+
+
+@pytest.mark.parametrize("name,direction", ALL)
+def test_episode_start_resets_only_that_row(name, direction):
+    policy = baselines.make(name, direction)
+    obs = _obs(2, reference_velocity=[0.05, -0.05], velocity=[0.0, 0.0], p_piston=[10e5, 30e5], p_rod=[5e5, 20e5])
+    state = None
+    for _ in range(50):
+        a, state = policy.predict(obs, state=state)
+    reset_a, state_r = policy.predict(obs, state=state, episode_start=[True, False])
+    fresh_a, _ = baselines.make(name, direction).predict(obs[:1], episode_start=[True])
+    cont_a, _ = policy.predict(obs, state=state, episode_start=[False, False])
+    np.testing.assert_allclose(reset_a[0], fresh_a[0], atol=1e-6)
+    np.testing.assert_allclose(reset_a[1], cont_a[1], atol=1e-6)
+    assert not np.allclose(reset_a[0], cont_a[0])
+
+
+def test_internal_state_and_reset():
+    policy = baselines.make("conservative", "positive")
+    obs = _obs(1, reference_velocity=0.1)[0]
+    first, _ = policy.predict(obs)
+    for _ in range(20):
+        later, _ = policy.predict(obs)
+    assert later[0] > first[0]  # the integrator ramps the servo speed up
+    policy.reset()
+    again, _ = policy.predict(obs)
+    np.testing.assert_allclose(again, first)
+
+
+@pytest.mark.parametrize("name,direction", ALL)
+def test_pickle_roundtrip_continues_identically(name, direction):
+    policy = baselines.make(name, direction)
+    obs = _obs(3, reference_velocity=[0.1, -0.1, 0.0], p_piston=[5e5, 30e5, 20e5])
+    for _ in range(10):
+        policy.predict(obs)
+    clone = pickle.loads(pickle.dumps(policy))
+    a1, s1 = policy.predict(obs)
+    a2, s2 = clone.predict(obs)
+    np.testing.assert_array_equal(a1, a2)
+    np.testing.assert_array_equal(s1, s2)
+
+
+def test_servo_limit_and_scaling():
+    policy = baselines.make("conservative", "positive")
+    obs = _obs(1, reference_velocity=0.25)[0]
+    for _ in range(3000):
+        a, _ = policy.predict(obs)
+    assert a[0] == pytest.approx(1.0)  # 3000 rpm = action 1
+    assert SERVO_LIMIT_RAD_S == pytest.approx(314.159, abs=1e-3)
+
+
+@pytest.mark.parametrize("name,direction,gain", [
+    ("conservative", "negative", 2e-7), ("high_performance", "negative", 5.8e-7),
+    ("conservative", "full", 2e-7), ("blended", "full", 5.8e-7)])
+def test_pressure_loop_only_opens_above_25_bar(name, direction, gain):
+    policy = baselines.make(name, direction)
+    a, _ = policy.predict(_obs(3, p_piston=[10e5, 25e5, 30e5]), episode_start=[True] * 3)
+    np.testing.assert_allclose(a[:2, 1], -1.0)  # closed
+    assert a[2, 1] == pytest.approx(2.0 * gain * 5e5 - 1.0, abs=1e-5)
+
+
+def test_positive_sets_keep_valve_closed():
+    for name in ("conservative", "high_performance"):
+        a, _ = baselines.make(name, "positive").predict(_obs(1, p_piston=80e5)[0])
+        assert a[1] == -1.0
+
+
+def test_active_damping_sign_and_bumpless_start():
+    policy = baselines.make("high_performance", "positive")
+    obs = _obs(1, p_piston=8e5, p_rod=2e5)[0]
+    a, _ = policy.predict(obs, episode_start=[True])
+    assert a[0] == pytest.approx(0.0, abs=1e-6)  # integrator preset cancels C_L p_L / K_q
+    # a rising load pressure must reduce the servo speed (injected leakage, eq. 7.19)
+    a2, _ = policy.predict(_obs(1, p_piston=9e5, p_rod=2e5)[0])
+    d = CONTROLLER_DESIGNS["high_performance_positive"]
+    expected = -d.active_damping_m3_s_pa * 1e5 / d.damping_flow_gain_m3_rad / SERVO_LIMIT_RAD_S
+    assert a2[0] == pytest.approx(expected, rel=1e-3)
+
+
+def test_switched_full_picks_set_by_reference_direction():
+    pol = baselines.make("high_performance", "full")
+    obs = _obs(3, reference_velocity=[0.1, -0.1, 0.0])
+    obs[2, INDEX["reference_velocity_preview_50ms"]] = -0.05 / SCALES[INDEX["reference_velocity_preview_50ms"]]
+    _, state = pol.predict(obs, episode_start=[True] * 3)
+    np.testing.assert_array_equal(state[:, 2], [1.0, -1.0, -1.0])
+
+
+def test_blend_weight():
+    ctrl = BlendedController(switching_velocity_m_s=0.0, switching_margin_m_s=0.02)
+    w = ctrl.weight(np.array([-0.1, 0.0, 0.1]))
+    np.testing.assert_allclose(w, [0.0, 0.5, 1.0], atol=1e-4)
+    with pytest.raises(ValueError, match="switching_margin_m_s"):
+        BlendedController(switching_margin_m_s=0.0)
+    with pytest.raises(ValueError, match="input filter"):
+        BlendedController(positive=CONTROLLER_DESIGNS["conservative_positive"],
+                          negative=CONTROLLER_DESIGNS["conservative_negative"])
+
+
+def test_blended_equals_hp_set_far_from_switching_velocity():
+    obs = _obs(1, reference_velocity=0.18, velocity=0.17, p_piston=6e5, p_rod=3e5)
+    a_b, _ = baselines.make("blended", "full").predict(obs, episode_start=[True])
+    a_p, _ = baselines.make("high_performance", "positive").predict(obs, episode_start=[True])
+    np.testing.assert_allclose(a_b, a_p, atol=1e-5)
+
+
+def test_design_validation():
+    d = CONTROLLER_DESIGNS["conservative_positive"]
+    with pytest.raises(ValueError, match="direction"):
+        replace(d, direction="up")
+    with pytest.raises(ValueError, match="velocity_den"):
+        replace(d, velocity_den=(1.0, 34.0))
+    with pytest.raises(ValueError, match="pressure_gain"):
+        replace(d, pressure_gain=1e-7)
+    with pytest.raises(ValueError, match="anti_windup_gain"):
+        replace(d, anti_windup_gain=-1.0)
+    with pytest.raises(ValueError, match="design"):
+        CascadeController("conservative_positive")
+    assert isinstance(d, ControllerDesign)
