@@ -1,0 +1,143 @@
+"""Component laws of the SvDP circuit (thesis section 2.1), as numba kernels in SI units.
+
+Each function is one law of one component of figure 2.1, pure and scalar, so the plant's
+right-hand side composes them and the tests can check each law on its own.
+"""
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+
+@njit(cache=True, fastmath=False)
+def interp_uniform_1d(values, start, step, x):
+    """Linear interpolation on a uniform grid ``start + i * step``, clamped at both ends."""
+    position = (x - start) / step
+    last = values.shape[0] - 1
+    if position <= 0.0:
+        return values[0]
+    if position >= last:
+        return values[last]
+    i = int(position)
+    frac = position - i
+    return values[i] + frac * (values[i + 1] - values[i])
+
+
+@njit(cache=True)
+def interp_uniform_2d(values, start_a, step_a, start_b, step_b, a, b):
+    """Bilinear interpolation on a uniform (a, b) grid, ``values[i_a, i_b]``, clamped."""
+    last_a = values.shape[0] - 1
+    last_b = values.shape[1] - 1
+    pa = (a - start_a) / step_a
+    pb = (b - start_b) / step_b
+    pa = min(max(pa, 0.0), float(last_a))
+    pb = min(max(pb, 0.0), float(last_b))
+    ia = min(int(pa), last_a - 1)
+    ib = min(int(pb), last_b - 1)
+    fa = pa - ia
+    fb = pb - ib
+    v00 = values[ia, ib]
+    v01 = values[ia, ib + 1]
+    v10 = values[ia + 1, ib]
+    v11 = values[ia + 1, ib + 1]
+    return (1.0 - fa) * ((1.0 - fb) * v00 + fb * v01) + fa * ((1.0 - fb) * v10 + fb * v11)
+
+
+@njit(cache=True)
+def bulk_modulus(pressure, oil_bulk_modulus, air_content_atm, adiabatic_constant, p_atm, pressure_floor):
+    """Effective bulk modulus of oil with entrained air, evaluated at the gauge pressure."""
+    p = max(pressure, pressure_floor)
+    air_fraction = 1.0 / (  # eq. (2.19)
+        (1.0 - air_content_atm) / air_content_atm * (p_atm / p) ** (-1.0 / adiabatic_constant) + 1.0
+    )
+    air_bulk_modulus = adiabatic_constant * p  # eq. (2.18)
+    return 1.0 / (  # eq. (2.17)
+        1.0 / oil_bulk_modulus + air_fraction * (1.0 / air_bulk_modulus - 1.0 / oil_bulk_modulus)
+    )
+
+
+@njit(cache=True)
+def check_valve_flow(pressure_drop, gain, transition):
+    """Plain check valve, eq. (2.11)-(2.12): Q = k_CV sqrt(dp) for dp > 0, closed otherwise.
+
+    The square root has infinite conductance at dp = 0. Below ``transition`` the law is the C1
+    quadratic ``k dp / sqrt(dp_t) (1.5 - 0.5 dp / dp_t)``, which meets the root with equal value
+    and slope at dp_t and keeps the conductance at zero finite (1.5 k / sqrt(dp_t)); this is
+    the laminar-transition regularisation Simscape and Modelica orifices use.
+    """
+    if pressure_drop <= 0.0:
+        return 0.0
+    if pressure_drop < transition:
+        return gain * pressure_drop / math.sqrt(transition) * (1.5 - 0.5 * pressure_drop / transition)
+    return gain * math.sqrt(pressure_drop)
+
+
+@njit(cache=True)
+def relief_valve_static_flow(pressure, crack_pressure, tank_pressure, flow_gain):
+    """Static relief valve flow, linear above cracking, eq. (2.9)-(2.10) without the lag."""
+    excess = pressure - crack_pressure - tank_pressure
+    if excess <= 0.0:
+        return 0.0
+    return flow_gain * excess
+
+
+@njit(cache=True)
+def first_order_lag(target, value, time_constant):
+    """d(value)/dt of a first-order lag toward ``target`` (eq. 2.10, 2.14, PDV spool)."""
+    return (target - value) / time_constant
+
+
+@njit(cache=True)
+def pump_flow(displacement_m3_rad, shaft_speed, pressure_difference, efficiency_table,
+              speed_start, speed_step, dp_start, dp_step, efficiency_offset):
+    """Gear pump flow Q = D eta_v omega, eq. (2.16), with eta_v(|dp|, |omega|) from its map.
+
+    Returns (flow, efficiency). The offset models figure 2.14's +-2 % and is capped at 100 %.
+    """
+    efficiency = interp_uniform_2d(efficiency_table, speed_start, speed_step, dp_start, dp_step,
+                                   abs(shaft_speed), abs(pressure_difference))
+    efficiency = min(max(efficiency + efficiency_offset, 0.0), 1.0)
+    return displacement_m3_rad * efficiency * shaft_speed, efficiency
+
+
+@njit(cache=True)
+def proportional_valve_flow(spool, pressure_drop, flow_table, spool_start, spool_step, dp_start, dp_step):
+    """2/2 PDV flow from the pressure-compensated map of figure 2.3, odd in the pressure drop."""
+    magnitude = interp_uniform_2d(flow_table, spool_start, spool_step, dp_start, dp_step,
+                                  spool, abs(pressure_drop))
+    return magnitude if pressure_drop >= 0.0 else -magnitude
+
+
+@njit(cache=True)
+def spring_check_valve_static_flow(pressure_drop, crack_pressure, table_crack_pressure,
+                                   flow_table, dp_start, dp_step):
+    """Spring-loaded check valve, eq. (2.13): closed below p_spring, figure 2.4's curve above.
+
+    The curve is tabulated for a 2.5 bar spring; another ``crack_pressure`` shifts it.
+    """
+    if pressure_drop < crack_pressure:
+        return 0.0
+    return interp_uniform_1d(flow_table, dp_start, dp_step, pressure_drop - crack_pressure + table_crack_pressure)
+
+
+@njit(cache=True)
+def friction_force(velocity, viscous_positive, viscous_negative, coulomb, coulomb_scale):
+    """Direction-dependent viscous friction plus tanh-smoothed Coulomb friction, eq. (2.1)."""
+    viscous = viscous_positive if velocity >= 0.0 else viscous_negative
+    return viscous * velocity + coulomb * math.tanh(velocity / coulomb_scale)
+
+
+@njit(cache=True)
+def end_stop_force(position, velocity, stroke, stiffness, damping):
+    """Contact force of the two end stops (positive pushes toward +x).
+
+    A one-sided spring-damper acting only while the piston is past 0 or L_c; the force never
+    pulls, so the piston leaves the stop freely. At the relief-limited thrust (A_p * 170 bar =
+    105 kN) the penetration is F / k, about 0.1 mm.
+    """
+    if position < 0.0:
+        return max(-stiffness * position - damping * velocity, 0.0)
+    if position > stroke:
+        return min(-stiffness * (position - stroke) - damping * velocity, 0.0)
+    return 0.0
