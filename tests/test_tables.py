@@ -127,7 +127,14 @@ def test_efficiency_bounds_monotone_and_low_speed(t, name):
     eta = getattr(t, name)
     assert np.all(eta >= 0.0) and np.all(eta <= 1.0)
     assert np.all(np.diff(eta, axis=1) <= 1e-12), "eta must not increase with dp"
-    np.testing.assert_allclose(eta[:, 0], 1.0)
+    # at dp = 0 only the pressure-independent filling loss remains (a few %), and the slope
+    # over the first grid cell is the laminar leakage alone: no steep drop near dp = 0, which
+    # would damp the +2500 rpm linear model beyond the thesis' B_v+/M_eq (SPEC section 1)
+    assert np.all(eta[:, 0] > 0.96) and np.all(eta[:, 0] < 1.0)
+    speeds = t.pump_speed_grid_rad_s / RPM
+    fast = speeds >= 1000
+    laminar_slope = (eta[fast, 0] - eta[fast, 1]) / (t.pump_dp_grid_pa[1] / BAR)
+    assert np.all(laminar_slope < 1.5 / speeds[fast])
     # below 250 rpm the 250 rpm row is held: continuous, and the flow D*eta*omega -> 0 with omega
     i250 = int(np.argmin(np.abs(t.pump_speed_grid_rad_s - 250 * RPM)))
     for i in range(i250):

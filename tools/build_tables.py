@@ -49,36 +49,38 @@ ROD_ANCHORS = np.array([
     (1000, 33.4, 0.949), (1000, 47.9, 0.940),
     (3000, 27.0, 0.961), (3000, 41.5, 0.958),
 ])
-PUMP_DP0_BAR = 5.0               # pressure scale of the dp-saturating speed term
 PUMP_N_MIN_RPM = 250.0           # lowest speed with data; held constant below
 
 PUMP_SPEED_GRID_RPM = np.arange(0.0, 3000.0 + 1e-9, 125.0)     # 25 points
 PUMP_DP_GRID_BAR = np.arange(0.0, 250.0 + 1e-9, 5.0)           # 51 points
 
 
-def pump_loss(dp_bar, n_rpm, a, n_s, c_inf, n_0, dp_0=PUMP_DP0_BAR):
+def pump_loss(dp_bar, n_rpm, a, n_s, c_inf, n_0):
     """1 - eta for the pump-map model (dp in bar, n in rpm, n > 0).
 
-    loss = a * dp/n * (1 + (n_s/n)^2)                       laminar leakage
-         + c_inf * (1 - exp(-n/n_0)) * (1 - exp(-dp/dp_0))  speed term
+    loss = a * dp/n * (1 + (n_s/n)^2)      laminar leakage
+         + c_inf * (1 - exp(-n/n_0))       speed term (filling loss)
 
     The first term is Q_leak/(D*omega) with Q_leak = k*dp*(1 + (n_s/n)^2),
     k = a * D_rev/60 / 1e5 [m^3/(s Pa)]; the (n_s/n)^2 factor is the extra
-    leakage of gear pumps at low speed.  The second term is a dp-independent
-    (above ~dp_0) loss that grows with speed; it vanishes at dp = 0 so that
-    eta(dp=0) = 1.
+    leakage of gear pumps at low speed.  The second term is a pressure-independent
+    loss that grows with speed (incomplete filling of the tooth gaps), so eta < 1
+    even at dp = 0. It must not depend on dp: the thesis' G_s+ damping term equals
+    B_v+/M_eq exactly (SPEC section 1), so the maps' pressure slope near the +2500 rpm
+    operating point (rod pump at dp ~ 0) is only the laminar term; an earlier
+    version that faded this term in over 5 bar added 15 % to the G_s+ damping.
     """
     dp_bar = np.asarray(dp_bar, float)
     n_rpm = np.asarray(n_rpm, float)
     lam = a * dp_bar / n_rpm * (1.0 + (n_s / n_rpm) ** 2)
-    spd = c_inf * (1.0 - np.exp(-n_rpm / n_0)) * (1.0 - np.exp(-dp_bar / dp_0))
+    spd = c_inf * (1.0 - np.exp(-n_rpm / n_0)) * np.ones_like(dp_bar)
     return lam + spd
 
 
 def fit_pump_models():
     """Fit the rod pump (4 parameters, least squares on 6 anchors), then the
     piston pump (3 parameters, exact on its 3 anchors) sharing the rod pump's
-    speed scale n_0 and the pressure scale dp_0."""
+    speed scale n_0."""
 
     def rod_res(z):
         a, n_s, c_inf, n_0 = z
@@ -383,7 +385,7 @@ def main():
             f"{'2.5' if key == 'piston' else '2.6'} (built by tools/build_tables.py, see data/README.md).",
             "rows: |shaft speed| in rad/s (0..3000 rpm every 125 rpm); columns: |pressure difference "
             "across the pump| in Pa (0..250 bar every 5 bar); values: eta, dimensionless 0..1.",
-            f"eta = 1 - a*dp/n*(1+(n_s/n)^2) - c_inf*(1-exp(-n/n_0))*(1-exp(-dp/{PUMP_DP0_BAR:g})) "
+            f"eta = 1 - a*dp/n*(1+(n_s/n)^2) - c_inf*(1-exp(-n/n_0)) "
             f"[dp bar, n rpm], a={p['a']:.6g}, n_s={p['n_s']:.6g}, c_inf={p['c_inf']:.6g}, "
             f"n_0={p['n_0']:.6g}; clipped to [0,1]; n<250 rpm uses the 250 rpm value.",
         ], "speed_rad_s\\dp_pa", speed_rad, dp_pa, eta)
