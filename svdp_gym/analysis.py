@@ -195,6 +195,25 @@ def pressure_controlled_steady_state(position_m: float, servo_speed_rad_s: float
     return cache.get(spool) or steady_state(position_m, servo_speed_rad_s, spool, model=m, initial=closed.state)
 
 
+def steady_state_at_velocity(position_m: float, velocity_m_s: float,
+                             model: pl.PlantModel | SvdpParameters | None = None,
+                             settle_s: float = 20.0) -> OperatingPoint:
+    """Steady state with the servo speed solved so the piston moves at ``velocity_m_s``
+    (valves closed). A tiny velocity in the direction the load pushes gives the "0 mm/s"
+    holding state of table 5.1: the pumps just replace the leakage of the loaded chamber."""
+    m = pl._model(model)
+    limit = m.params.servo_speed_limit_rad_s
+    cache = {}
+
+    def error(speed):
+        op = steady_state(position_m, speed, model=m, settle_s=settle_s)
+        cache[speed] = op
+        return op.piston_velocity_m_s - velocity_m_s
+
+    speed = optimize.brentq(error, -limit, limit, xtol=1e-6)
+    return cache.get(speed) or steady_state(position_m, speed, model=m, settle_s=settle_s)
+
+
 THESIS_STATES = (pl.X_VEL, pl.X_PP, pl.X_PR, pl.X_W, pl.X_WD, pl.X_SPP)
 """State vector of eq. (5.16): piston velocity, p_p, p_r, omega_m, d omega_m/dt, x_pV."""
 THESIS_FROZEN = (pl.A_QP1, pl.A_QR1, pl.A_QP2, pl.A_QR2, pl.A_QP3, pl.A_QR3, pl.A_QP4, pl.A_QR4,
@@ -240,13 +259,25 @@ class LinearModel:
                            C=self.C[:, keep], state_names=tuple(self.state_names[i] for i in keep))
 
 
+PUMP_SLOPES = ("signed", "speed_magnitude")
+
+
 def linearize(op: OperatingPoint, model: pl.PlantModel | SvdpParameters | None = None,
-              assumptions: str = "thesis", spool_for_gain: float | None = None) -> LinearModel:
+              assumptions: str = "thesis", spool_for_gain: float | None = None,
+              pump_slope: str = "signed") -> LinearModel:
     """Linear model of chapter 5 at ``op`` from the numeric Jacobian of the plant's rhs.
 
     ``spool_for_gain`` evaluates the valve at another opening (the thesis linearises the valve
     at 35 % instead of the 30.5 % of the operating point, section 5.4).
+
+    ``pump_slope`` sets the pressure derivative of the pump flows, K_qpPp and K_qrPp of
+    eq. (5.2)-(5.3): "signed" is the derivative of Q = D eta omega as it is, "speed_magnitude"
+    evaluates it with |omega_m0|, which flips its sign at negative speed. The thesis' G_s-
+    (eq. 5.27) is reproduced by the second reading only: G12's zero is at -K_rleak beta_r/V_r
+    (cofactor of eq. 5.19), which lies in the right half plane (+0.43) only if K_rleak < 0.
     """
+    if pump_slope not in PUMP_SLOPES:
+        raise ValueError(f"pump_slope must be one of {PUMP_SLOPES}, got {pump_slope!r}")
     m = pl._model(model)
     if assumptions == "thesis":
         states, frozen = THESIS_STATES, THESIS_FROZEN
@@ -261,6 +292,8 @@ def linearize(op: OperatingPoint, model: pl.PlantModel | SvdpParameters | None =
     u[1] = x[pl.X_SPP]
     a_full = state_jacobian(x, u, m, frozen)
     b_full = input_jacobian(x, u, m, frozen)
+    if pump_slope == "speed_magnitude" and x[pl.X_W] < 0.0:
+        _flip_pump_pressure_slopes(a_full, x, u, m)
     idx = list(states)
     a = a_full[np.ix_(idx, idx)]
     b = b_full[np.ix_(idx, [0, 1])]
@@ -268,6 +301,27 @@ def linearize(op: OperatingPoint, model: pl.PlantModel | SvdpParameters | None =
     c[0, idx.index(pl.X_VEL)] = 1.0
     c[1, idx.index(pl.X_PP)] = 1.0
     return LinearModel(A=a, B=b, C=c, state_names=tuple(pl.STATE_NAMES[i] for i in idx))
+
+
+def _flip_pump_pressure_slopes(jac: np.ndarray, x: np.ndarray, u: np.ndarray, m: pl.PlantModel) -> None:
+    """Reverse the sign of d(pump flow)/d(chamber pressure) in the chamber rows of ``jac``."""
+    alg = np.empty(pl.N_ALGEBRAIC)
+    pl.algebraic_into(x, u, m.vector, m.arrays, alg)
+    p = m.params
+    position = min(max(x[pl.X_POS], 0.0), p.stroke_m)
+    volume_p = p.piston_area_m2 * position + p.line_volume_piston_m3
+    volume_r = p.rod_area_m2 * (p.stroke_m - position) + p.line_volume_rod_m3
+    for state, flow, sign, beta, volume in ((pl.X_PP, pl.A_QPP, 1.0, alg[pl.A_BP], volume_p),
+                                           (pl.X_PR, pl.A_QRP, -1.0, alg[pl.A_BR], volume_r)):
+        step = 1e-6 * max(abs(x[state]), 1e5)
+        hi, lo = x.copy(), x.copy()
+        hi[state] += step
+        lo[state] -= step
+        alg_hi, alg_lo = np.empty(pl.N_ALGEBRAIC), np.empty(pl.N_ALGEBRAIC)
+        pl.algebraic_into(hi, u, m.vector, m.arrays, alg_hi)
+        pl.algebraic_into(lo, u, m.vector, m.arrays, alg_lo)
+        slope = (alg_hi[flow] - alg_lo[flow]) / (2 * step)
+        jac[state, state] -= 2.0 * sign * beta / volume * slope
 
 
 def relative_gain_array(gain: np.ndarray) -> np.ndarray:

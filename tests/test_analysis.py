@@ -1,0 +1,168 @@
+"""Steady states (table 5.1) and linear models (eq. 5.26, 5.27) from the plant's right-hand side."""
+import math
+
+import numpy as np
+import pytest
+
+from svdp_gym import analysis as an
+from svdp_gym import plant as pl
+from svdp_gym.tables import interp1
+
+RPM = 2.0 * math.pi / 60.0
+POSITIONS = (0.100, 0.375, 0.650)
+
+# table 5.1 (bar): position -> (p_p, p_r)
+TABLE_MINUS_2500 = {0.100: (25.0, 55.7), 0.375: (25.0, 59.6), 0.650: (25.0, 63.9)}
+TABLE_ZERO = {0.100: (5.1, 2.5), 0.375: (3.2, 2.5), 0.650: (2.5, 5.5)}
+TABLE_PLUS_2500 = {0.100: (8.9, 2.5), 0.375: (6.9, 2.5), 0.650: (4.7, 2.5)}
+
+
+def close_enough(measured_bar: float, thesis_bar: float) -> bool:
+    """The issue's tolerance: within 2 bar or 10 %, whichever is larger."""
+    return abs(measured_bar - thesis_bar) <= max(2.0, 0.1 * abs(thesis_bar))
+
+
+@pytest.fixture(scope="module")
+def model():
+    return pl.compile_model()
+
+
+@pytest.fixture(scope="module")
+def op_plus(model):
+    return an.steady_state(0.650, 2500 * RPM, model=model)
+
+
+@pytest.fixture(scope="module")
+def op_minus(model):
+    return an.pressure_controlled_steady_state(0.650, -2500 * RPM, 25e5, model=model)
+
+
+@pytest.mark.parametrize("position", POSITIONS)
+def test_table_5_1_plus_2500_rpm(model, position):
+    op = an.steady_state(position, 2500 * RPM, model=model)
+    p_p, p_r = TABLE_PLUS_2500[position]
+    assert close_enough(op.p_piston_bar, p_p), op.p_piston_bar
+    assert close_enough(op.p_rod_bar, p_r), op.p_rod_bar
+    assert op.piston_velocity_m_s == pytest.approx(0.1875, rel=0.03)
+
+
+@pytest.mark.parametrize("position", POSITIONS)
+def test_table_5_1_minus_2500_rpm_pressure_controlled(model, position):
+    op = an.pressure_controlled_steady_state(position, -2500 * RPM, 25e5, model=model)
+    p_p, p_r = TABLE_MINUS_2500[position]
+    assert op.p_piston_bar == pytest.approx(p_p, abs=0.01)
+    assert close_enough(op.p_rod_bar, p_r), op.p_rod_bar
+    assert 0.2 < op.spool_piston < 0.4  # section 5.2: about 30 % opening
+    assert np.all(np.abs(pl.rhs(0.0, op.state, op.inputs, model)[1:]) / pl._JACOBIAN_SCALE[1:] < 1e-3)
+
+
+@pytest.mark.parametrize("position", POSITIONS)
+def test_table_5_1_holding_state(model, position):
+    """0 mm/s: the pumps only replace leakage, moving 0.1 mm/s the way the load pushes."""
+    gravity = interp1(model.tables.position_grid_m, model.tables.gravity_force_n, position)
+    op = an.steady_state_at_velocity(position, math.copysign(1e-4, gravity), model=model)
+    p_p, p_r = TABLE_ZERO[position]
+    assert close_enough(op.p_piston_bar, p_p), op.p_piston_bar
+    assert close_enough(op.p_rod_bar, p_r), op.p_rod_bar
+    assert abs(op.state[pl.X_W]) < 20 * RPM
+
+
+def test_positive_rotation_cannot_be_pressure_controlled(model):
+    with pytest.raises(ValueError, match="out of reach"):
+        an.pressure_controlled_steady_state(0.650, 2500 * RPM, 25e5, model=model)
+
+
+def test_maximum_combined_load(model):
+    """Section 3.2: at x = 0 and full positive speed the load is ~6.4 kN, p_p - alpha p_r ~ 10.5 bar."""
+    op = an.steady_state(0.0, 3000 * RPM, model=model)
+    assert op.p_piston_bar - 0.5 * op.p_rod_bar == pytest.approx(10.5, abs=0.5)
+    assert op.piston_velocity_m_s == pytest.approx(0.225, rel=0.05)
+
+
+def test_g_plus_matches_eq_5_26(model, op_plus):
+    simple = an.linearize(op_plus, model).simplified()
+    wn, zeta = simple.hydromechanical_mode()
+    assert wn == pytest.approx(math.sqrt(2569), rel=0.10)  # 8.07 Hz
+    assert zeta == pytest.approx(0.11, rel=0.10)
+    assert simple.dc_gain()[0, 0] == pytest.approx(707.16e-6, rel=0.10)  # m/rad
+    num, den = simple.transfer_function(0, 0)
+    # 1.8 / (s^2 + 11.4 s + 2569): leading numerator coefficient over the monic denominator
+    assert num[-2] / den[0] == pytest.approx(1.8, rel=0.10)
+
+
+def test_g_plus_with_servo_matches_eq_5_24(model, op_plus):
+    full = an.linearize(op_plus, model)
+    poles = np.linalg.eigvals(full.A)
+    servo = poles[np.argmax(np.abs(poles))]
+    assert abs(servo) ** 2 == pytest.approx(3.9e5, rel=0.03)
+    assert -2 * servo.real == pytest.approx(439.8, rel=0.03)
+
+
+def test_g_plus_full_model_is_softer_than_the_thesis(model, op_plus):
+    """With every component kept, the open anti-cavitation check valve pins p_r at the floor, so
+    only the piston side is compliant: omega_n^2 loses the alpha^2 beta_r / V_r share of Phi."""
+    thesis_wn, _ = an.linearize(op_plus, model).simplified().hydromechanical_mode()
+    full_wn, _ = an.linearize(op_plus, model, assumptions="full").hydromechanical_mode()
+    alg = pl.algebraic(op_plus.state, op_plus.inputs, model)
+    p = model.params
+    x = op_plus.state[pl.X_POS]
+    stiff_p = alg["bulk_modulus_piston_pa"] / (p.piston_area_m2 * x + p.line_volume_piston_m3)
+    stiff_r = p.area_ratio ** 2 * alg["bulk_modulus_rod_pa"] / (p.rod_area_m2 * (p.stroke_m - x) + p.line_volume_rod_m3)
+    assert full_wn / thesis_wn == pytest.approx(math.sqrt(stiff_p / (stiff_p + stiff_r)), rel=0.03)
+
+
+@pytest.fixture(scope="module")
+def g_minus_thesis(model, op_minus):
+    return an.linearize(op_minus, model, spool_for_gain=0.35, pump_slope="speed_magnitude").simplified()
+
+
+@pytest.fixture(scope="module")
+def g_minus_signed(model, op_minus):
+    return an.linearize(op_minus, model, spool_for_gain=0.35).simplified()
+
+
+def test_g_minus_matches_eq_5_27_with_the_thesis_pump_slope(g_minus_thesis):
+    wn, zeta = g_minus_thesis.hydromechanical_mode()
+    assert wn == pytest.approx(84.2, rel=0.10)
+    assert zeta == pytest.approx(0.138, rel=0.10)
+    dc = g_minus_thesis.dc_gain()
+    thesis = np.array([[0.75e-3, 134.4e-3], [-26.31e3, -135.27e6]])
+    assert np.all(np.sign(dc) == np.sign(thesis))
+    assert np.all(np.abs(np.log10(np.abs(dc / thesis))) < 0.5)  # same order of magnitude
+    zeros_12 = g_minus_thesis.zeros(0, 1)
+    zeros_21 = g_minus_thesis.zeros(1, 0)
+    assert np.any(np.isclose(zeros_12, 0.43, atol=0.15))
+    assert np.any(np.isclose(zeros_21, 4.1, atol=0.5))
+    rga = an.relative_gain_array(dc)
+    assert 0.9 <= rga[0, 0] <= 1.2 and 0.9 <= rga[1, 1] <= 1.2
+    assert rga[0, 0] > 1.0  # 1.036 in the thesis
+    # G22 zeros s^2 + 22.3 s + 3062
+    z22 = g_minus_thesis.zeros(1, 1)
+    assert np.prod(z22).real == pytest.approx(3062, rel=0.05)
+    assert -np.sum(z22).real == pytest.approx(22.3, rel=0.05)
+
+
+def test_g_minus_with_the_signed_pump_slope(g_minus_signed, model, op_minus):
+    """The physically signed derivative keeps everything but G12's zero, which then sits at
+    -K_rleak beta_r / V_r < 0 (left half plane) and flips G12's DC gain."""
+    wn, zeta = g_minus_signed.hydromechanical_mode()
+    assert wn == pytest.approx(84.2, rel=0.10)
+    assert zeta == pytest.approx(0.138, rel=0.10)
+    dc = g_minus_signed.dc_gain()
+    assert dc[0, 0] > 0 and dc[1, 0] < 0 and dc[1, 1] < 0
+    assert dc[0, 1] < 0
+    assert np.any(np.isclose(g_minus_signed.zeros(1, 0), 4.1, atol=1.0))
+    zero_12 = g_minus_signed.zeros(0, 1)
+    slow = zero_12[np.argmin(np.abs(zero_12))]
+    a_rr = g_minus_signed.A[2, 2]  # -K_rleak beta_r / V_r
+    assert slow.real == pytest.approx(a_rr, rel=1e-3)
+    assert slow.real < 0
+    rga = an.relative_gain_array(dc)
+    assert 0.9 <= rga[0, 0] <= 1.2
+
+
+def test_linearize_rejects_unknown_options(model, op_plus):
+    with pytest.raises(ValueError, match="assumptions"):
+        an.linearize(op_plus, model, assumptions="nope")
+    with pytest.raises(ValueError, match="pump_slope"):
+        an.linearize(op_plus, model, pump_slope="nope")
