@@ -1,7 +1,6 @@
 """Gymnasium environment: SvDP velocity tracking at 1 kHz under a 25 bar pressure limit."""
 from __future__ import annotations
 
-import dataclasses
 import math
 from typing import Any
 
@@ -12,12 +11,18 @@ from gymnasium import spaces
 from svdp_gym import observation as obs_layout
 from svdp_gym import plant as pl
 from svdp_gym.parameters import RandomizationRanges, SvdpParameters, randomize as randomize_params
-from svdp_gym.reward import EpisodeMetrics, RewardConfig, step_reward, termination_penalty
+from svdp_gym.reward import BAR, EpisodeMetrics, RewardConfig, termination_penalty
 from svdp_gym.sensors import PositionSensor, SensorConfig
 from svdp_gym.trajectories import Trajectory, make_trajectory
 
 DIRECTIONS = {"positive": 1, "negative": -1, "full": 0}
 _OBS_BOUND = 100.0
+_RAD_S_TO_RPM = 60.0 / (2.0 * math.pi)
+END_STOP_TOLERANCE_M = 1e-4
+"""The piston is at an end stop within 0.1 mm of 0 or L_c (the stop penetration at full thrust
+is about 0.1 mm). Driven into 0 mm with the valve closed, the piston-side chamber cavitates and
+the integrated piston rests 1-30 um above 0 rather than past it, so 0 itself is not a test."""
+assert obs_layout.SIZE == 16 and len(obs_layout.PREVIEW_STEPS) == 4, "SvdpEnv._observation assumes this layout"
 
 
 class SvdpEnv(gym.Env):
@@ -93,9 +98,9 @@ class SvdpEnv(gym.Env):
 
     ## Episode End
 
-    - ``terminated``: the piston reaches an end stop (0 or 863 mm), or the plant state stops
-      being finite (the observation then repeats the last finite state and
-      ``info["termination_reason"]`` says why).
+    - ``terminated``: the piston reaches an end stop (0 or 863 mm, within 0.1 mm), or the
+      plant state stops being finite (the observation then repeats the last finite state);
+      ``info["termination_reason"]`` is ``"end_stop"`` or ``"non_finite_state"``.
     - ``truncated``: the reference trajectory has ended. Positive / negative ids run the
       trajectory up to the end of their direction's evaluation window (rest, stroke, dwell);
       the full id runs both strokes.
@@ -103,6 +108,18 @@ class SvdpEnv(gym.Env):
       evaluation window: rms / max velocity error (mm/s), rms / max position error (mm), rms
       piston-pressure error to 25 bar, time above and maximum excess of the limit, pump
       hydraulic energy and the energy throttled in the valves (J).
+
+    ## Info
+
+    Every step (values are plain Python floats / ints, SI units unless the key says otherwise):
+    the true state after the step (``piston_position_m``, ``piston_velocity_m_s``,
+    ``p_piston_bar``, ``p_rod_bar``, ``servo_speed_rpm``, ``valve_spool``), the reference
+    (``reference_position_m``, ``reference_velocity_m_s``), ``cost``, the reward terms
+    ``reward_tracking`` and ``reward_pressure`` (without the termination penalty),
+    ``action_clipped`` (entries clipped this step) and ``clipped_actions_total``. ``reset``
+    returns the state and reference keys, ``remaining_periods`` and ``params`` (the
+    episode's ``SvdpParameters``, randomised or not). With sensor noise the position sensor
+    and its SA2 estimator run every 1 ms period, also when ``action_repeat > 1``.
 
     ## Arguments
 
@@ -173,17 +190,25 @@ class SvdpEnv(gym.Env):
 
         self.plant = pl.SvdpPlant(self.base_params, substeps=substeps)
         self.sensor = PositionSensor(self.sensor_config)
+        # Ideal sensors (no noise, true velocity) have no state: the step skips them.
+        self._ideal_sensor = (self.sensor_config.position_noise_std_m == 0.0
+                              and self.sensor_config.velocity_source == "true")
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.observation_space = spaces.Box(-_OBS_BOUND, _OBS_BOUND, shape=(obs_layout.SIZE,), dtype=np.float32)
 
         traj = self.trajectory
         self._episode_periods = len(traj) if traj.direction == 0 else traj.evaluation_window[1]
         self._window = traj.evaluation_window
-        self._ref_position = traj.position_m.tolist()
-        self._ref_velocity = traj.velocity_m_s.tolist()
-        self._ref_acceleration = traj.acceleration_m_s2.tolist()
-        self._inv_scales = (1.0 / obs_layout.SCALES).tolist()
+        # References as lists padded past the end (final position at rest), so that the step and
+        # the preview index them without bounds checks: k <= len(traj), k + preview <= len + 100.
+        pad = [0.0] * (max(obs_layout.PREVIEW_STEPS) + 1)
+        self._ref_position = traj.position_m.tolist() + [float(traj.position_m[-1])] * len(pad)
+        self._ref_velocity = traj.velocity_m_s.tolist() + pad
+        self._ref_acceleration = traj.acceleration_m_s2.tolist() + pad
+        self._inv_scales = tuple((1.0 / obs_layout.SCALES).tolist())
         self._speed_limit = self.base_params.servo_speed_limit_rad_s
+        self._stop_low = END_STOP_TOLERANCE_M
+        self._stop_high = self.base_params.stroke_m - END_STOP_TOLERANCE_M
         self._k = 0
         self._previous_action = (0.0, 0.0)
         self._measured = (0.0, 0.0)
@@ -198,149 +223,193 @@ class SvdpEnv(gym.Env):
         params = self.base_params
         if self.randomization is not None:
             params = randomize_params(params, self.np_random, self.randomization)
-        self.plant.set_params(params)
-        self.plant.reset(position_m=self._ref_position[0])
+        if params is not self.plant.params:
+            self.plant.set_params(params)
+        x0 = self._ref_position[0]
+        self.plant.reset(position_m=x0)
         self._speed_limit = params.servo_speed_limit_rad_s
-        self.sensor.reset(self._ref_position[0])
+        self._stop_low = END_STOP_TOLERANCE_M
+        self._stop_high = params.stroke_m - END_STOP_TOLERANCE_M
+        self.sensor.reset(x0)
         self._k = 0
         self._previous_action = (0.0, 0.0)
         self._clip_count = 0
         self._metrics = EpisodeMetrics(pl.CONTROL_PERIOD_S)
         self._history = []
         self._done = False
-        state = self.plant.state
-        self._measured = self.sensor.measure(state[pl.X_POS], state[pl.X_VEL], self.np_random)
+        s = self.plant.state.tolist()
+        self._measured = self.sensor.measure(s[0], s[1], self.np_random)
         if self.render_mode == "rgb_array":
-            self._record()
-        return self._observation(), {"params": params, "remaining_periods": self._episode_periods}
+            self._record(s, 0)
+        info = {"params": params, "remaining_periods": self._episode_periods}
+        info.update(self._state_info(s, 0))
+        return self._observation(s, 0), info
 
     def step(self, action):
         if self._done:
             raise RuntimeError("step() called after the episode ended: call reset() first")
         a0, a1 = self._validate_action(action)
-        clipped_0 = min(max(a0, -1.0), 1.0)
-        clipped_1 = min(max(a1, -1.0), 1.0)
-        clipped = (clipped_0 != a0) + (clipped_1 != a1)
+        c0 = -1.0 if a0 < -1.0 else (1.0 if a0 > 1.0 else a0)
+        c1 = -1.0 if a1 < -1.0 else (1.0 if a1 > 1.0 else a1)
+        clipped = (c0 != a0) + (c1 != a1)
         self._clip_count += clipped
-        servo_ref = clipped_0 * self._speed_limit
-        spool = 0.5 * (clipped_1 + 1.0)
+        servo_ref = c0 * self._speed_limit
+        spool = 0.5 * (c1 + 1.0)
 
         plant = self.plant
         state = plant.state
-        stroke = plant.params.stroke_m
+        advance = plant.advance_period
+        ref_x = self._ref_position
+        ref_v = self._ref_velocity
         config = self.reward_config
+        e_scale = config.velocity_error_scale_m_s
+        limit = config.pressure_limit_bar
+        weight = config.pressure_weight_per_bar
         window_start, window_stop = self._window
-        tracking_sum = pressure_sum = 0.0
-        cost_max = 0.0
+        window_last = window_stop - 1
+        stop_low = self._stop_low
+        stop_high = self._stop_high
+        end = self._episode_periods
+        metrics = self._metrics
+        ideal_sensor = self._ideal_sensor
+        rng = None if ideal_sensor else self.np_random
+        measure = self.sensor.measure
+        k = self._k
+        last = state.tolist()  # the last finite state, restored if a period diverges
+        energy_backup = plant.energy_j.tolist()
+        tracking_sum = pressure_sum = cost_max = 0.0
         terminated = False
         reason = None
         periods = 0
         for _ in range(self.action_repeat):
-            backup = state.copy()
-            if not plant.advance_period(servo_ref, spool, 0.0):
-                state[:] = backup
+            if not advance(servo_ref, spool, 0.0):
+                self._restore(last, energy_backup)
                 terminated, reason = True, "non_finite_state"
                 break
+            s = state.tolist()
+            last = s
             periods += 1
-            self._k += 1
-            k = self._k
-            position = state[pl.X_POS]
-            velocity = state[pl.X_VEL]
-            ref_position, ref_velocity = self._reference(k)
-            velocity_error = ref_velocity - velocity
-            tracking, pressure, cost = step_reward(velocity_error, min(state[pl.X_PP], state[pl.X_PR]), config)
-            tracking_sum += tracking
-            pressure_sum += pressure
-            cost_max = max(cost_max, cost)
+            k += 1
+            position = s[0]
+            p_p = s[2]
+            p_r = s[3]
+            # reward.step_reward, inlined (same operations, see tests)
+            velocity_error = ref_v[k] - s[1]
+            ratio = velocity_error / e_scale
+            ratio *= ratio
+            tracking_sum += 1.0 - (ratio if ratio < 1.0 else 1.0)
+            cost = (p_p if p_p < p_r else p_r) / BAR - limit
+            if cost > 0.0:
+                penalty = weight * cost
+                pressure_sum -= penalty if penalty < 1.0 else 1.0
+                if cost > cost_max:
+                    cost_max = cost
+            else:
+                cost = 0.0
+            if not ideal_sensor:
+                self._measured = measure(position, s[1], rng)  # SA2 runs every 1 ms period
             if window_start <= k < window_stop:
                 if k == window_start:
-                    self._metrics.energy_start = tuple(plant.energy_j.tolist())
-                self._metrics.add(velocity_error, ref_position - position, state[pl.X_PP], cost)
-                self._metrics.energy_end = tuple(plant.energy_j.tolist())
-            if position <= 0.0 or position >= stroke:
+                    metrics.energy_start = tuple(plant.energy_j.tolist())
+                metrics.add(velocity_error, ref_x[k] - position, p_p, cost)
+                if k == window_last:
+                    metrics.energy_end = tuple(plant.energy_j.tolist())
+            if position <= stop_low or position >= stop_high:
                 terminated, reason = True, "end_stop"
                 break
-            if k >= self._episode_periods:
+            if k >= end:
                 break
-        periods = max(periods, 1)
-        reward = (tracking_sum + pressure_sum) / periods
-        self._measured = self.sensor.measure(state[pl.X_POS], state[pl.X_VEL], self.np_random)
-        self._previous_action = (clipped_0, clipped_1)
-        truncated = not terminated and self._k >= self._episode_periods
-        remaining = max(self._episode_periods - self._k, 0)
+        self._k = k
+        if ideal_sensor:
+            self._measured = (last[0], last[1])
+        self._previous_action = (c0, c1)
+        n = periods if periods > 0 else 1
+        tracking = tracking_sum / n
+        pressure = pressure_sum / n
+        reward = tracking + pressure
+        truncated = not terminated and k >= end
+        info = self._state_info(last, k)
+        info["cost"] = cost_max
+        info["reward_tracking"] = tracking
+        info["reward_pressure"] = pressure
+        info["action_clipped"] = clipped
+        info["clipped_actions_total"] = self._clip_count
         if terminated:
-            reward += termination_penalty(math.ceil(remaining / self.action_repeat))
-        info = {
-            "piston_position_m": float(state[pl.X_POS]),
-            "piston_velocity_m_s": float(state[pl.X_VEL]),
-            "reference_position_m": self._reference(self._k)[0],
-            "reference_velocity_m_s": self._reference(self._k)[1],
-            "p_piston_bar": float(state[pl.X_PP]) * 1e-5,
-            "p_rod_bar": float(state[pl.X_PR]) * 1e-5,
-            "servo_speed_rpm": float(state[pl.X_W]) * (60.0 / (2.0 * math.pi)),
-            "valve_spool": float(state[pl.X_SPP]),
-            "cost": cost_max,
-            "reward_tracking": tracking_sum / periods,
-            "reward_pressure": pressure_sum / periods,
-            "action_clipped": clipped,
-            "clipped_actions_total": self._clip_count,
-        }
-        if terminated:
+            remaining = end - k if end > k else 0
+            reward += termination_penalty(-(-remaining // self.action_repeat))  # ceil: agent steps left
             info["termination_reason"] = reason
+            if window_start <= k < window_stop:
+                metrics.energy_end = tuple(plant.energy_j.tolist())
         if terminated or truncated:
             self._done = True
-            info["episode_metrics"] = self._metrics.summary()
+            info["episode_metrics"] = metrics.summary()
         if self.render_mode == "rgb_array":
-            self._record()
-        return self._observation(), float(reward), terminated, truncated, info
+            self._record(last, k)
+        return self._observation(last, k), reward, terminated, truncated, info
 
     def render(self):
         if self.render_mode != "rgb_array":
             return None
-        from svdp_gym.rendering import render_history
-        return render_history(np.array(self._history), self.reward_config.pressure_limit_bar)
+        from svdp_gym.rendering import HISTORY_COLUMNS, render_history
+        history = np.array(self._history, dtype=np.float64).reshape(-1, len(HISTORY_COLUMNS))
+        return render_history(history, self.reward_config.pressure_limit_bar)
 
     # ------------------------------------------------------------------ helpers
-    def _reference(self, k: int) -> tuple[float, float]:
-        n = len(self._ref_position)
-        if k >= n:
-            return self._ref_position[-1], 0.0
-        return self._ref_position[k], self._ref_velocity[k]
+    def _state_info(self, s: list[float], k: int) -> dict[str, Any]:
+        return {
+            "piston_position_m": s[pl.X_POS],
+            "piston_velocity_m_s": s[pl.X_VEL],
+            "reference_position_m": self._ref_position[k],
+            "reference_velocity_m_s": self._ref_velocity[k],
+            "p_piston_bar": s[pl.X_PP] * 1e-5,
+            "p_rod_bar": s[pl.X_PR] * 1e-5,
+            "servo_speed_rpm": s[pl.X_W] * _RAD_S_TO_RPM,
+            "valve_spool": s[pl.X_SPP],
+        }
 
-    def _validate_action(self, action) -> tuple[float, float]:
-        if isinstance(action, np.ndarray) and action.shape == (2,):
-            a0 = float(action[0])
-            a1 = float(action[1])
+    def _restore(self, state: list[float], energy: list[float]) -> None:
+        self.plant.state[:] = state
+        if not np.all(np.isfinite(self.plant.energy_j)):
+            self.plant.energy_j[:] = energy
+
+    @staticmethod
+    def _validate_action(action) -> tuple[float, float]:
+        if type(action) is np.ndarray and action.shape == (2,):
+            a0, a1 = action.tolist()
         else:
-            arr = np.asarray(action, dtype=np.float64) if not isinstance(action, (str, bytes)) else None
-            if arr is None or arr.shape != (2,):
-                raise ValueError(f"action must have shape (2,), got {getattr(arr, 'shape', type(action).__name__)}")
-            a0, a1 = float(arr[0]), float(arr[1])
+            if isinstance(action, (str, bytes, dict)):
+                raise ValueError(f"action must be an array of shape (2,), got {type(action).__name__}")
+            try:
+                arr = np.asarray(action, dtype=np.float64)
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"action must be an array of shape (2,) of real numbers, got {action!r}") from exc
+            if arr.shape != (2,):
+                raise ValueError(f"action must have shape (2,), got {arr.shape}")
+            a0, a1 = arr.tolist()
+        try:
+            a0 = float(a0)
+            a1 = float(a1)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"action must hold real numbers, got {action!r}") from exc
         if not (math.isfinite(a0) and math.isfinite(a1)):
             raise ValueError(f"action must be finite, got [{a0}, {a1}]")
         return a0, a1
 
-    def _observation(self) -> np.ndarray:
-        k = self._k
-        state = self.plant.state
-        n = len(self._ref_velocity)
+    def _observation(self, s: list[float], k: int) -> np.ndarray:
+        i = self._inv_scales
         ref_v = self._ref_velocity
-        ref_x, ref_vel = self._reference(k)
-        ref_acc = self._ref_acceleration[k] if k < n else 0.0
+        ref_x = self._ref_position[k]
+        ref_vel = ref_v[k]
         measured_x, measured_v = self._measured
-        s = self._inv_scales
-        values = [
-            measured_x * s[0], measured_v * s[1], state[pl.X_PP] * s[2], state[pl.X_PR] * s[3],
-            state[pl.X_W] * s[4], ref_x * s[5], ref_vel * s[6], ref_acc * s[7],
-        ]
-        values += [(ref_v[k + ahead] if k + ahead < n else 0.0) * s[8] for ahead in obs_layout.PREVIEW_STEPS]
-        values += [(ref_vel - measured_v) * s[12], (ref_x - measured_x) * s[13],
-                   self._previous_action[0], self._previous_action[1]]
-        return np.array(values, dtype=np.float32)
+        p1, p2, p3, p4 = obs_layout.PREVIEW_STEPS
+        a0, a1 = self._previous_action
+        return np.array((
+            measured_x * i[0], measured_v * i[1], s[pl.X_PP] * i[2], s[pl.X_PR] * i[3], s[pl.X_W] * i[4],
+            ref_x * i[5], ref_vel * i[6], self._ref_acceleration[k] * i[7],
+            ref_v[k + p1] * i[8], ref_v[k + p2] * i[9], ref_v[k + p3] * i[10], ref_v[k + p4] * i[11],
+            (ref_vel - measured_v) * i[12], (ref_x - measured_x) * i[13], a0, a1,
+        ), dtype=np.float32)
 
-    def _record(self) -> None:
-        state = self.plant.state
-        ref_x, ref_v = self._reference(self._k)
-        self._history.append((self._k * pl.CONTROL_PERIOD_S, state[pl.X_POS], ref_x, state[pl.X_VEL], ref_v,
-                              state[pl.X_PP], state[pl.X_PR], state[pl.X_W], state[pl.X_SPP]))
-
+    def _record(self, s: list[float], k: int) -> None:
+        self._history.append((k * pl.CONTROL_PERIOD_S, s[pl.X_POS], self._ref_position[k], s[pl.X_VEL],
+                              self._ref_velocity[k], s[pl.X_PP], s[pl.X_PR], s[pl.X_W], s[pl.X_SPP]))
