@@ -374,57 +374,103 @@ def _accumulate_energy(x, alg, pv, h, energy):
     energy[2] += h * (alg[A_QP1] * (x[X_PP] - p_tank) + alg[A_QR1] * (x[X_PR] - p_tank))
 
 
+PRESSURE_ERROR_TOLERANCE_PA = 2e4
+"""Local error bound of one ROS2 step on the four pressures (embedded first-order estimate).
+
+A check valve that opens inside a step is invisible to the Jacobian taken at its start (zero
+conductance while closed): when the spring check valve of a pump volume closes with its lagged
+flow still draining V_pP, the step overshoots far past the suction valve's opening, to -50 bar
+and below at 2 sub-steps, and the floored bulk modulus (0.1 bar) then keeps it there for tens
+of milliseconds. A step whose estimate exceeds this bound is redone as two halves (down to
+1/64 of the sub-step). Smooth runs are untouched (about 1 step in 1000 is split in the step
+tests of appendix B.4); aggressive random inputs split about 8 % of the sub-steps."""
+_MAX_HALVINGS = 6
+
+
+@njit(cache=True)
+def _ros2_step(x, u, pv, tabs, h, jac_scale, sparsity, colours, n_colours, alg, f0, fj, k1, k2, xt, w, piv,
+               x_new):
+    """One ROS2 step of length ``h`` from ``x`` into ``x_new``. Returns the largest pressure
+    error estimate |x_new - (x + h k1)| (Pa), or -1.0 if the step failed (singular, not finite)."""
+    n = x.shape[0]
+    jacobian_into(x, u, pv, tabs, f0, jac_scale, sparsity, colours, n_colours, alg, xt, fj, w)
+    for i in range(n):
+        # A positive diagonal entry is the d(beta)/dp term of a chamber being compressed at
+        # low pressure (appendix C.1's K_beta, growth rates of ~1e3-1e4 1/s below 1 bar).
+        # With gamma h J_ii > 1 it would flip the sign of the step and create spurious fixed
+        # points; ROS2 is a W-method (order 2 for any W), so that entry is left explicit.
+        if w[i, i] > 0.0:
+            w[i, i] = 0.0
+        for j in range(n):
+            w[i, j] *= -_GAMMA * h
+        w[i, i] += 1.0
+    if not _lu_factor_inplace(w, piv):
+        return -1.0
+    for i in range(n):
+        k1[i] = f0[i]
+    _lu_solve_inplace(w, piv, k1)
+    for i in range(n):
+        xt[i] = x[i] + h * k1[i]
+    rhs_into(xt, u, pv, tabs, alg, fj)
+    for i in range(n):
+        k2[i] = fj[i] - 2.0 * k1[i]
+    _lu_solve_inplace(w, piv, k2)
+    for i in range(n):
+        x_new[i] = x[i] + h * (1.5 * k1[i] + 0.5 * k2[i])
+        if not math.isfinite(x_new[i]):
+            return -1.0
+    error = 0.0
+    for i in range(X_PP, X_PRP + 1):
+        error = max(error, abs(0.5 * h * (k1[i] + k2[i])))
+    return error
+
+
 @njit(cache=True)
 def advance(x, u, pv, tabs, duration, substeps, jac_scale, sparsity, colours, energy):
     """Advance ``x`` in place by ``duration`` seconds with ``substeps`` ROS2 steps.
 
-    Adds to ``energy`` (see :data:`ENERGY_NAMES`) the pump hydraulic energy and the energy
-    throttled in the proportional and relief valves, sampled at each sub-step's start.
-    Returns False (and leaves ``x`` partly advanced) if the state stopped being finite.
+    A sub-step whose pressure error estimate exceeds :data:`PRESSURE_ERROR_TOLERANCE_PA` is
+    redone in halves (see there). Adds to ``energy`` (see :data:`ENERGY_NAMES`) the pump
+    hydraulic energy and the energy throttled in the proportional and relief valves, sampled
+    at each step's start. Returns False if a step stopped being finite (``x`` then holds the
+    last finite step, partly advanced).
     """
     n = x.shape[0]
-    h = duration / substeps
+    big_h = duration / substeps
     alg = np.empty(N_ALGEBRAIC)
     f0 = np.empty(n)
     fj = np.empty(n)
     k1 = np.empty(n)
     k2 = np.empty(n)
     xt = np.empty(n)
+    x_new = np.empty(n)
+    step_energy = np.empty(3)
     w = np.empty((n, n))
     piv = np.empty(n, dtype=np.int64)
     n_colours = int(colours.max()) + 1
     for _ in range(substeps):
-        rhs_into(x, u, pv, tabs, alg, f0)
-        _accumulate_energy(x, alg, pv, h, energy)
-        jacobian_into(x, u, pv, tabs, f0, jac_scale, sparsity, colours, n_colours, alg, xt, fj, w)
-        for i in range(n):
-            # A positive diagonal entry is the d(beta)/dp term of a chamber being compressed at
-            # low pressure (appendix C.1's K_beta, growth rates of ~1e3-1e4 1/s below 1 bar).
-            # With gamma h J_ii > 1 it would flip the sign of the step and create spurious fixed
-            # points; ROS2 is a W-method (order 2 for any W), so that entry is left explicit.
-            if w[i, i] > 0.0:
-                w[i, i] = 0.0
-            for j in range(n):
-                w[i, j] *= -_GAMMA * h
-            w[i, i] += 1.0
-        if not _lu_factor_inplace(w, piv):
-            return False
-        for i in range(n):
-            k1[i] = f0[i]
-        _lu_solve_inplace(w, piv, k1)
-        for i in range(n):
-            xt[i] = x[i] + h * k1[i]
-        rhs_into(xt, u, pv, tabs, alg, fj)
-        for i in range(n):
-            k2[i] = fj[i] - 2.0 * k1[i]
-        _lu_solve_inplace(w, piv, k2)
-        finite = True
-        for i in range(n):
-            x[i] += h * (1.5 * k1[i] + 0.5 * k2[i])
-            if not math.isfinite(x[i]):
-                finite = False
-        if not finite:
-            return False
+        # Steps of big_h / 2**level; done counts the finished ones at the current level.
+        level = 0
+        done = 0
+        while done < (1 << level):
+            h = big_h / (1 << level)
+            rhs_into(x, u, pv, tabs, alg, f0)
+            for i in range(3):
+                step_energy[i] = 0.0
+            _accumulate_energy(x, alg, pv, h, step_energy)  # before the Jacobian reuses alg
+            error = _ros2_step(x, u, pv, tabs, h, jac_scale, sparsity, colours, n_colours, alg, f0, fj, k1,
+                               k2, xt, w, piv, x_new)
+            if (error < 0.0 or error > PRESSURE_ERROR_TOLERANCE_PA) and level < _MAX_HALVINGS:
+                level += 1
+                done *= 2
+                continue
+            if error < 0.0:
+                return False
+            for i in range(3):
+                energy[i] += step_energy[i]
+            for i in range(n):
+                x[i] = x_new[i]
+            done += 1
     return True
 
 

@@ -1,0 +1,619 @@
+"""The nonlinear plant (svdp_gym.plant): accuracy, physics and robustness of the 1 kHz integrator.
+
+Figures quoted in the comments were measured with the tables and parameters of this commit;
+the bounds asserted are the issue's targets or, where it asks for a measured bound, the
+measured value with its margin stated.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from svdp_gym import analysis
+from svdp_gym import plant as pl
+from svdp_gym.parameters import SvdpParameters
+
+RPM = 2.0 * math.pi / 60.0
+BAR = 1e5
+P = SvdpParameters()
+W_MAX = 3000.0 * RPM
+L_C = P.stroke_m
+D_P = P.displacement_piston_m3_rev / (2.0 * math.pi)  # m^3/rad
+
+
+@pytest.fixture(scope="module")
+def model() -> pl.PlantModel:
+    return pl.compile_model(P)
+
+
+def inputs_of(segments) -> np.ndarray:
+    """Piecewise-constant inputs, one row per 1 ms period."""
+    return np.concatenate([np.tile(np.asarray(u, float), (int(round(d / pl.CONTROL_PERIOD_S)), 1))
+                           for d, u in segments])
+
+
+def rms(a) -> float:
+    return float(np.sqrt(np.mean(np.square(a))))
+
+
+# --- 1. appendix B.4 step tests: fast integrator vs the Radau reference -----------------------
+
+STEP_TESTS = {
+    # name: (rest position m, step rpm, step duration s, thesis travel interval m)
+    "case1_2250rpm": (0.750, 2250.0, 2.0, (0.400, 0.750)),
+    "case2_1000rpm": (0.620, 1000.0, 5.5, (0.200, 0.620)),
+}
+
+
+def step_test_segments(speed_rpm, duration_s):
+    w = speed_rpm * RPM
+    return [(0.5, [0.0, 0.0, 0.0]), (duration_s, [-w, 0.0, 0.0]), (duration_s, [w, 0.0, 0.0])]
+
+
+class StepRun:
+    def __init__(self, name, model):
+        self.x0_m, self.rpm, self.duration, self.travel = STEP_TESTS[name]
+        self.segments = step_test_segments(self.rpm, self.duration)
+        self.inputs = inputs_of(self.segments)
+        self.x0 = pl.rest_state(self.x0_m, model)
+        self.fast = pl.simulate(self.x0, self.inputs, model)  # default substeps
+        _, self.ref = analysis.reference_open_loop(self.x0, self.segments, model)  # ~35-60 s each
+
+
+@pytest.fixture(scope="module")
+def case1(model):
+    return StepRun("case1_2250rpm", model)
+
+
+@pytest.fixture(scope="module")
+def case2(model):
+    return StepRun("case2_1000rpm", model)
+
+
+@pytest.mark.parametrize("case", ["case1", "case2"])
+def test_step_tests_match_reference(case, request):
+    # Measured (velocity % of peak / p_p / p_r rms): case 1 0.21 % / 0.046 / 0.039 bar,
+    # case 2 0.18 % / 0.021 / 0.009 bar.
+    run = request.getfixturevalue(case)
+    assert run.fast.shape == run.ref.shape == (run.inputs.shape[0], pl.N_STATES)
+    assert np.all(np.isfinite(run.fast))
+    peak = np.max(np.abs(run.ref[:, pl.X_VEL]))
+    assert peak > 0.1  # the test really moves (peaks 0.38 and 0.17 m/s at the reversal)
+    velocity_error = rms(run.fast[:, pl.X_VEL] - run.ref[:, pl.X_VEL]) / peak
+    assert velocity_error < 0.01, f"velocity rms error {100 * velocity_error:.3f} % of peak"
+    for index in (pl.X_PP, pl.X_PR):
+        error_bar = rms(run.fast[:, index] - run.ref[:, index]) / BAR
+        assert error_bar < 0.2, f"{pl.STATE_NAMES[index]} rms error {error_bar:.3f} bar"
+
+
+@pytest.mark.parametrize("case", ["case1", "case2"])
+def test_step_tests_travel_as_in_thesis(case, request):
+    # Appendix B.4: case 1 moves within 400-750 mm, case 2 "250-620 mm" (the issue: 200-620).
+    # Measured: case 1 416.7-750.7 mm, case 2 213.3-620.0 mm. The return stroke of case 1 ends
+    # 0.7 mm above its start (the two pumps' efficiencies differ with the flow direction), so
+    # the upper bound carries a 1 mm allowance.
+    run = request.getfixturevalue(case)
+    low, high = run.travel
+    for states in (run.fast, run.ref):
+        position = states[:, pl.X_POS]
+        assert position.min() >= low
+        assert position.max() <= high + 1e-3
+        assert position.min() <= low + 0.05  # the stroke really covers the interval
+    assert np.all(run.ref[:500, pl.X_POS] == pytest.approx(run.x0_m, abs=1e-4))  # rest phase at rest
+
+
+# --- 2. steady-state behaviour, thesis section 3.2, figures 3.7 / 3.8 --------------------------
+
+def moving_start(position_m, speed_rpm, model):
+    """Figure 3.7 / 3.8 start: piston at rest pressures, servo at speed, x_dot = Q_pP / A_p."""
+    x0 = pl.rest_state(position_m, model)
+    w = speed_rpm * RPM
+    x0[pl.X_W] = w
+    x0[pl.X_VEL] = pl.algebraic(x0, [w, 0.0, 0.0], model)["pump_flow_piston_m3_s"] / P.piston_area_m2
+    return x0, w
+
+
+@pytest.mark.parametrize("speed_rpm, duration_s", [(250, 6.0), (1000, 4.0), (3000, 2.8)])
+def test_positive_rotation_pressures_fall_to_floor(model, speed_rpm, duration_s):
+    x0, w = moving_start(0.0, speed_rpm, model)
+    states = pl.simulate(x0, np.tile([w, 0.0, 0.0], (int(duration_s * 1000), 1)), model)
+    assert np.all(np.isfinite(states)) and states[-1, pl.X_POS] < L_C - 0.1
+    p_chambers = states[:, [pl.X_PP, pl.X_PR]]
+    floor = P.spring_check_valve_crack_pa + P.tank_pressure_pa
+    # The lower chamber (rod side) ends at the 2.5 bar anti-cavitation floor (measured 2.507,
+    # 2.532, 2.600 bar) and never goes below 2.5 bar by more than the check valve's drop.
+    assert abs(p_chambers[-1].min() - floor) < 0.3 * BAR
+    assert p_chambers.min() > floor - 0.3 * BAR
+    # ... and nothing rises: both chambers end no higher than where they started or than they
+    # were a second into the run (the accelerating piston raises p_p briefly at the start).
+    one_second = p_chambers[1000]
+    assert np.all(p_chambers[-1] <= np.maximum(p_chambers[0], one_second) + 0.05 * BAR)
+    assert np.all(p_chambers[-1] <= one_second + 0.05 * BAR)
+
+
+@pytest.mark.parametrize("speed_rpm, duration_s, min_rise_bar", [(250, 3.0, 0.1), (1000, 3.0, 3.0),
+                                                                  (3000, 2.6, 20.0)])
+def test_negative_rotation_pressures_rise(model, speed_rpm, duration_s, min_rise_bar):
+    # Measured rise of the lowest chamber pressure (start -> end): +0.71, +9.6, +31.6 bar.
+    x0, w = moving_start(0.750, -speed_rpm, model)
+    states = pl.simulate(x0, np.tile([w, 0.0, 0.0], (int(duration_s * 1000), 1)), model)
+    assert np.all(np.isfinite(states)) and states[-1, pl.X_POS] > 0.1
+    lowest = np.minimum(states[:, pl.X_PP], states[:, pl.X_PR])
+    assert lowest[-1] - lowest[0] > min_rise_bar * BAR
+    assert lowest[-1] > lowest[len(lowest) // 2] > lowest[0] - 0.5 * BAR  # rising through the run
+    highest = np.maximum(states[:, pl.X_PP], states[:, pl.X_PR])
+    assert highest[-1] > highest[0]
+
+
+# --- 3. relief valves cap the pressures; nothing below tank -----------------------------------
+
+def slam(model, direction, start_m, duration_s=2.0, substeps=2):
+    x0, w = moving_start(start_m, direction * 3000.0, model)
+    return pl.simulate(x0, np.tile([w, 0.0, 0.0], (int(duration_s * 1000), 1)), model, substeps=substeps)
+
+
+@pytest.fixture(scope="module")
+def slams(model):
+    """Full speed into the top (+3000 rpm from 700 mm) and the bottom (-3000 rpm from 150 mm)
+    stop with the valves closed; each pump then feeds its chamber's relief valve."""
+    return {+1: slam(model, +1, 0.70), -1: slam(model, -1, 0.15)}
+
+
+def test_piston_side_relief_caps_pressure(model, slams):
+    states = slams[+1]
+    end = states[-1]
+    alg = pl.algebraic(end, [W_MAX, 0.0, 0.0], model)
+    assert end[pl.X_POS] > L_C  # in the stop
+    # At the stop the whole pump flow leaves through the relief valve, linear above cracking:
+    # p = 170 bar + (Q_pump - Q_leak) / k_PRV = 177.35 bar (7.6 bar of override at 1.26e-3 m^3/s).
+    expected = P.prv_crack_piston_pa + (alg["pump_flow_piston_m3_s"] - alg["leakage_flow_piston_m3_s"]) \
+        / P.prv_flow_gain_m3_s_pa
+    assert end[pl.X_PP] == pytest.approx(expected, abs=0.05 * BAR)
+    assert 170 * BAR < end[pl.X_PP] < 180 * BAR
+    assert alg["relief_flow_piston_m3_s"] == pytest.approx(
+        alg["pump_flow_piston_m3_s"] - alg["leakage_flow_piston_m3_s"], rel=1e-3)
+    # Transient peak: measured 177.35 bar, no overshoot above the settled value (the 2 ms relief
+    # lag is faster than the pressure build-up of the 1.1 l line volume). Bound: settle + 1 bar.
+    assert states[:, pl.X_PP].max() <= end[pl.X_PP] + 1.0 * BAR
+    assert states[:, pl.X_PR].max() < P.prv_crack_rod_pa
+
+
+def test_rod_side_relief_caps_pressure(model, slams):
+    states = slams[-1]
+    end = states[-1]
+    alg = pl.algebraic(end, [-W_MAX, 0.0, 0.0], model)
+    assert end[pl.X_POS] < 0.0
+    # 200 bar + 4.04 bar of override for the 14.7 cc pump's 6.7e-4 m^3/s: 204.04 bar.
+    expected = P.prv_crack_rod_pa + (-alg["pump_flow_rod_m3_s"] - alg["leakage_flow_rod_m3_s"]) \
+        / P.prv_flow_gain_m3_s_pa
+    assert end[pl.X_PR] == pytest.approx(expected, abs=0.05 * BAR)
+    assert 200 * BAR < end[pl.X_PR] < 206 * BAR
+    # Transient peak: measured 204.18 bar (0.14 bar above the settled value). Bound: settle + 1 bar.
+    assert states[:, pl.X_PR].max() <= end[pl.X_PR] + 1.0 * BAR
+    assert states[:, pl.X_PP].max() < P.prv_crack_piston_pa
+
+
+def random_inputs(seed, n=6000):
+    """Servo reference switching at random (20-400 ms) within +-3000 rpm, piston valve 0-1."""
+    rng = np.random.default_rng(seed)
+    u = np.zeros((n, 3))
+    k = 0
+    while k < n:
+        d = int(rng.integers(20, 400))
+        u[k:k + d, 0] = rng.uniform(-W_MAX, W_MAX)
+        u[k:k + d, 1] = rng.uniform(0.0, 1.0)
+        k += d
+    return u
+
+
+# The suction check valve's drop at full pump flow, (D_p * 3000 rpm / k_CV)^2 = 0.1125 bar.
+SUCTION_DROP_PA = (D_P * W_MAX / P.check_valve_gain) ** 2
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_no_pressure_far_below_tank_under_random_inputs(model, seed):
+    # Measured minima over seeds 0-3 (pump-side volumes): -0.114, -0.100, -0.101, -0.103 bar;
+    # chambers stay above +0.6 bar. The servo overshoots its 3000 rpm reference (zeta 0.35,
+    # reaching ~4000 rpm), so the pump briefly delivers more than D_p * 3000 rpm: the bound is the
+    # 3000 rpm drop plus 10 %. (Before the integrator's step splitting, the default 2 sub-steps
+    # reached -49 bar here.)
+    states = pl.simulate(pl.rest_state(0.43, model), random_inputs(seed), model)
+    assert np.all(np.isfinite(states))
+    pressures = states[:, pl.X_PP:pl.X_PRP + 1]
+    assert pressures.min() >= P.tank_pressure_pa - 1.1 * SUCTION_DROP_PA
+    assert pressures.max() < P.prv_crack_rod_pa + 10 * BAR
+    assert np.all(states[:, pl.X_POS] > -0.5e-3) and np.all(states[:, pl.X_POS] < L_C + 0.5e-3)
+
+
+def test_no_pressure_far_below_tank_in_end_stop_slams(slams):
+    for states in slams.values():
+        assert states[:, pl.X_PP:pl.X_PRP + 1].min() >= P.tank_pressure_pa - 1.1 * SUCTION_DROP_PA
+
+
+# --- 4. mass conservation: continuity of each control volume (eq. 2.5-2.8) --------------------
+
+BALANCE_TERMS = {
+    # control volume: {term: (algebraic index, sign)}, eq. (2.5)-(2.8)
+    "piston_chamber": {"pump": (pl.A_QPP, +1), "check": (pl.A_QP2, +1), "valve": (pl.A_QPV, -1),
+                       "relief": (pl.A_QP1, -1), "leakage": (pl.A_QPL, -1)},
+    "rod_chamber": {"pump": (pl.A_QRP, -1), "check": (pl.A_QR2, +1), "valve": (pl.A_QRV, -1),
+                    "relief": (pl.A_QR1, -1), "leakage": (pl.A_QRL, -1)},
+    "piston_pump_volume": {"suction": (pl.A_QP3, +1), "pump": (pl.A_QPP, -1),
+                           "spring_check": (pl.A_QP4, -1), "check": (pl.A_QP2, -1)},
+    "rod_pump_volume": {"suction": (pl.A_QR3, +1), "pump": (pl.A_QRP, +1),
+                        "spring_check": (pl.A_QR4, -1), "check": (pl.A_QR2, -1)},
+}
+BALANCE_PRESSURE = {"piston_chamber": (pl.X_PP, pl.A_BP), "rod_chamber": (pl.X_PR, pl.A_BR),
+                    "piston_pump_volume": (pl.X_PPP, pl.A_BPP), "rod_pump_volume": (pl.X_PRP, pl.A_BRP)}
+BALANCE_DT_S = 5e-5
+BALANCE_RTOL = 5e-4
+
+
+def run_for_balance(model):
+    """The fast integrator sampled every 50 us over a run that uses every flow path: the rod
+    relief (bottom stop at -3000 rpm), both proportional valves, check and spring valves."""
+    segments = [(0.2, (0.0, 0.0, 0.0)), (1.5, (-W_MAX, 0.0, 0.0)), (1.0, (2250 * RPM, 0.5, 0.0)),
+                (1.0, (-1500 * RPM, 0.3, 0.3))]
+    x = pl.rest_state(0.25, model)
+    energy = np.zeros(3)
+    states, inputs = [x.copy()], []
+    for duration, u in segments:
+        u = np.asarray(u, float)
+        for _ in range(int(round(duration / BALANCE_DT_S))):
+            assert pl.advance(x, u, model.vector, model.arrays, BALANCE_DT_S, 1, pl._JACOBIAN_SCALE,
+                              pl.JACOBIAN_SPARSITY, pl.JACOBIAN_COLOURS, energy)
+            states.append(x.copy())
+            inputs.append(u)
+    states = np.array(states)
+    inputs = np.array([inputs[0]] + inputs)
+    alg = np.empty((len(states), pl.N_ALGEBRAIC))
+    for k in range(len(states)):
+        pl.algebraic_into(states[k], inputs[k], model.vector, model.arrays, alg[k])
+    return states, alg
+
+
+@pytest.fixture(scope="module")
+def balance_run(model):
+    return run_for_balance(model)
+
+
+def continuity_terms(states, alg, volume_name):
+    """(stored, {term: integral}, displacement) of one control volume over the run, m^3.
+
+    Continuity (2.5)-(2.8): V / beta(p) dp/dt = sum(Q) - dV/dt. The left side is integrated as
+    a Stieltjes sum over the pressure trajectory, int V / beta(p) dp (trapezoids in p), so it
+    depends on the derivative only through the trajectory the integrator produced; the right
+    side uses the flows that ``algebraic`` reports, integrated in time (trapezoids).
+    """
+    position = np.clip(states[:, pl.X_POS], 0.0, L_C)
+    volume = {"piston_chamber": P.piston_area_m2 * position + P.line_volume_piston_m3,
+              "rod_chamber": P.rod_area_m2 * (L_C - position) + P.line_volume_rod_m3,
+              "piston_pump_volume": np.full(len(states), P.pump_volume_piston_m3),
+              "rod_pump_volume": np.full(len(states), P.pump_volume_rod_m3)}[volume_name]
+    pressure_index, beta_index = BALANCE_PRESSURE[volume_name]
+    capacity = volume / alg[:, beta_index]
+    stored = float(np.sum(0.5 * (capacity[1:] + capacity[:-1]) * np.diff(states[:, pressure_index])))
+    flows = {name: sign * float(np.trapezoid(alg[:, index], dx=BALANCE_DT_S))
+             for name, (index, sign) in BALANCE_TERMS[volume_name].items()}
+    # The model's displacement term is A v (eq. 2.5-2.6), integrated likewise.
+    area = {"piston_chamber": P.piston_area_m2, "rod_chamber": -P.rod_area_m2}.get(volume_name, 0.0)
+    displacement = area * float(np.trapezoid(states[:, pl.X_VEL], dx=BALANCE_DT_S))
+    return stored, flows, displacement
+
+
+@pytest.mark.parametrize("volume_name", list(BALANCE_TERMS))
+def test_mass_conservation_per_control_volume(balance_run, volume_name):
+    # Measured residual / gross flow (sum of |terms|): 2.0e-4 (piston chamber: the check valve
+    # from V_pP opens within single 50 us steps), 4.7e-6 (rod chamber), 1.5e-4 and 5.0e-6 (pump
+    # volumes). Tolerance 5e-4 of the gross flow; the smallest term it must see, the rod-side
+    # leakage (5.4e-6 m^3), is 6x that, the piston-side leakage (1.9e-5 m^3) 10x. The rod-side
+    # check valve barely conducts in this run (1.5e-8 m^3) and is below what the check resolves.
+    states, alg = balance_run
+    stored, flows, displacement = continuity_terms(states, alg, volume_name)
+    gross = sum(abs(v) for v in flows.values()) + abs(displacement)
+    tolerance = BALANCE_RTOL * gross
+    residual = sum(flows.values()) - displacement - stored
+    assert abs(residual) < tolerance, f"residual {residual:.3e} m^3, gross {gross:.3e} m^3"
+    # A true check: dropping any flow term that moved more than 3x the tolerance breaks it ...
+    detectable = [name for name, v in flows.items() if abs(v) > 3 * tolerance]
+    for name in detectable:
+        assert abs(residual - flows[name]) > 2 * tolerance, name
+    # ... and that covers the small terms too: leakage in the chambers, the spring check valve
+    # and the suction valve in the pump volumes; every flow path of the run is exercised.
+    must_see = {"piston_chamber": {"pump", "check", "valve", "leakage"},
+                "rod_chamber": {"pump", "valve", "relief", "leakage"},
+                "piston_pump_volume": {"suction", "pump", "spring_check", "check"},
+                "rod_pump_volume": {"suction", "pump", "spring_check"}}[volume_name]
+    assert must_see <= set(detectable), detectable
+
+
+# --- 5. sensitivity to the pump efficiencies, figure 2.14 --------------------------------------
+
+def efficiency_levels(model, offsets):
+    """Mean chamber pressure (both chambers) in the negative-motion phase of case 1 (0.5-2.5 s)
+    for each (piston, rod) efficiency offset pair."""
+    inputs = inputs_of(step_test_segments(2250.0, 2.0))
+    x0 = pl.rest_state(0.75, model)
+    levels = {}
+    for offset_p, offset_r in offsets:
+        params = dataclasses.replace(P, efficiency_offset_piston=offset_p, efficiency_offset_rod=offset_r)
+        states = pl.simulate(x0, inputs, params)
+        assert np.all(np.isfinite(states))
+        levels[offset_p, offset_r] = float(np.mean(states[500:2500, pl.X_PP:pl.X_PR + 1]))
+    return levels
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "issue target not met: +-2 % on BOTH efficiencies (same sign) moves the mean pressure level of "
+    "case 1's negative phase by only +2.9 % / -2.7 % (thesis figure 2.14: about +-50 %). With "
+    "D_r / (alpha D_p) = 1.05 a common offset changes the flow balance by only 5 % of 2 %; the "
+    "cap at 100 % does not engage with these maps (eta 0.95-0.99 in that phase)."))
+def test_efficiency_sensitivity_same_sign_on_both_pumps(model):
+    levels = efficiency_levels(model, [(0.0, 0.0), (0.02, 0.02), (-0.02, -0.02)])
+    nominal = levels[0.0, 0.0]
+    for key in ((0.02, 0.02), (-0.02, -0.02)):
+        change = levels[key] / nominal - 1.0
+        assert abs(change) > 0.2, f"{key}: {100 * change:+.1f} % (nominal {nominal / BAR:.1f} bar)"
+
+
+def test_efficiency_imbalance_moves_pressure_levels_strongly(model):
+    # Section 2.2.3: the levels are "highly dependent on the flow balance between the two pumps".
+    # Measured change of the mean level (nominal 30.1 bar): piston pump +2 % alone -34 %, rod pump
+    # +2 % alone +39 %, +2 % / -2 % -60 %, -2 % / +2 % +75 %; both +2 %: +2.9 %, both -2 %: -2.7 %.
+    offsets = [(0.0, 0.0), (0.02, 0.0), (0.0, 0.02), (0.02, -0.02), (-0.02, 0.02), (0.02, 0.02), (-0.02, -0.02)]
+    levels = efficiency_levels(model, offsets)
+    nominal = levels[0.0, 0.0]
+    change = {key: levels[key] / nominal - 1.0 for key in offsets[1:]}
+    message = ", ".join(f"{key}: {100 * v:+.1f} %" for key, v in change.items())
+    for key in offsets[1:5]:  # any 2 % imbalance between the pumps: > 20 %
+        assert abs(change[key]) > 0.2, message
+    # More delivery into the piston side (or less out of the rod side) lowers the level for
+    # omega < 0; the imbalance moves it the opposite way from its mirror.
+    assert change[0.02, 0.0] < 0 < change[0.0, 0.02], message
+    assert change[0.02, -0.02] < 0 < change[-0.02, 0.02], message
+    assert np.sign(change[0.02, 0.02]) == -np.sign(change[-0.02, -0.02]), message
+
+
+# --- 6. end stops ---------------------------------------------------------------------------
+
+def test_end_stops_hold_the_piston(model, slams):
+    # Settled in the stop the penetration is F / k: 0.110 mm at the top (110 kN, the piston-side
+    # relief thrust) and 0.066 mm at the bottom (66 kN) -- the ~0.1 mm documented in
+    # components.end_stop_force. The impact itself goes deeper where M_eq is large (3950 kg at
+    # the top end, figure 2.9): measured peak 0.23 mm at the top, 0.09 mm at the bottom, within
+    # the impact bound v sqrt(M_eq / k) + F / k.
+    k = P.end_stop_stiffness_n_m
+    for direction, states in slams.items():
+        u = [direction * W_MAX, 0.0, 0.0]
+        end = states[-1]
+        alg = pl.algebraic(end, u, model)
+        penetration = np.maximum(-states[:, pl.X_POS], states[:, pl.X_POS] - L_C)
+        assert penetration[-1] > 0 and abs(end[pl.X_VEL]) < 1e-4
+        assert penetration[-1] == pytest.approx(abs(alg["end_stop_force_n"]) / k, rel=0.02)
+        assert penetration[-1] < 1.2e-4                          # about F / k = 0.1 mm
+        assert abs(alg["end_stop_force_n"]) < P.piston_area_m2 * 180 * BAR
+        impact_speed = abs(states[np.argmax(penetration > 0) - 1, pl.X_VEL])
+        assert impact_speed > 0.15
+        bound = impact_speed * math.sqrt(alg["equivalent_mass_kg"] / k) + penetration[-1]
+        assert penetration.max() < bound
+        assert penetration.max() < 0.5e-3
+
+
+# --- 7. bad input ---------------------------------------------------------------------------
+
+INPUT_NAMES = ("servo_speed_ref_rad_s", "spool_piston", "spool_rod")
+
+
+@pytest.mark.parametrize("which", range(3))
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_step_rejects_non_finite_input(which, bad):
+    plant = pl.SvdpPlant()
+    plant.reset(position_m=0.4)
+    for _ in range(5):
+        plant.step(500.0 * RPM, 0.2, 0.1)
+    state, time_s, energy = plant.state.copy(), plant.time_s, plant.energy_j.copy()
+    u = [100.0, 0.3, 0.2]
+    u[which] = bad
+    with pytest.raises(ValueError, match=INPUT_NAMES[which]):
+        plant.step(*u)
+    assert np.array_equal(plant.state, state)
+    assert plant.time_s == time_s and np.array_equal(plant.energy_j, energy)
+
+
+def test_step_clips_and_reports_out_of_range_inputs():
+    clipped, exact = pl.SvdpPlant(), pl.SvdpPlant()
+    for plant in (clipped, exact):
+        plant.reset(position_m=0.4)
+    ok, clipping = clipped.step(5000.0 * RPM, 0.5, 0.0)
+    assert ok and clipping.servo_speed and not clipping.spool_piston and not clipping.spool_rod and clipping.any
+    exact.step(3000.0 * RPM, 0.5, 0.0)
+    assert np.array_equal(clipped.state, exact.state)  # applied exactly as 3000 rpm
+    ok, clipping = clipped.step(-5000.0 * RPM, 1.5, -0.2)
+    assert clipping.servo_speed and clipping.spool_piston and clipping.spool_rod
+    exact.step(-3000.0 * RPM, 1.0, 0.0)
+    assert np.array_equal(clipped.state, exact.state)
+    ok, clipping = clipped.step(1000.0 * RPM, 0.3, 0.0)
+    assert ok and not clipping.any
+
+
+@pytest.mark.parametrize("field", ["piston_area_m2", "rod_area_m2"])
+def test_parameters_reject_negative_area(field):
+    with pytest.raises(ValueError, match=field):
+        SvdpParameters(**{field: -6.2e-3})
+    with pytest.raises(ValueError, match=field):
+        SvdpParameters(**{field: 0.0})
+
+
+@pytest.mark.parametrize("value", ["6.2e-3", None, True, [6.2e-3]])
+def test_parameters_reject_wrong_types(value):
+    with pytest.raises(TypeError, match="piston_area_m2"):
+        SvdpParameters(piston_area_m2=value)
+
+
+def test_parameters_and_plant_reject_other_bad_values():
+    with pytest.raises(ValueError):
+        SvdpParameters(stroke_m=math.nan)
+    with pytest.raises(ValueError):
+        SvdpParameters(efficiency_offset_piston=0.5)
+    with pytest.raises(TypeError):
+        pl.compile_model("params")
+    with pytest.raises(ValueError):
+        pl.SvdpPlant(substeps=0)
+    with pytest.raises(ValueError):
+        pl.rest_state(1.0)
+    with pytest.raises(ValueError):
+        pl.SvdpPlant().reset(state=np.full(pl.N_STATES, np.nan))
+    with pytest.raises(ValueError):
+        pl.simulate(pl.rest_state(0.3), np.zeros((10, 2)))
+
+
+# --- 9. the right-hand side: pure, solve_ivp-compatible, Jacobians ----------------------------
+
+def random_valid_state(rng):
+    """A physically valid state away from the laws' switching points (check-valve and relief
+    thresholds, zero velocity) so that finite differences are well defined."""
+    x = np.empty(pl.N_STATES)
+    x[pl.X_POS] = rng.uniform(0.05, 0.8)
+    x[pl.X_VEL] = rng.choice([-1, 1]) * rng.uniform(0.02, 0.2)
+    x[pl.X_PP] = rng.uniform(3.0, 150.0) * BAR
+    x[pl.X_PR] = rng.uniform(3.0, 150.0) * BAR
+    for side, chamber in ((pl.X_PPP, pl.X_PP), (pl.X_PRP, pl.X_PR)):
+        # either feeding its chamber through the check valve, or closed below the spring valve
+        x[side] = x[chamber] + rng.uniform(0.05, 0.5) * BAR if rng.random() < 0.5 else rng.uniform(0.5, 2.3) * BAR
+    x[pl.X_W] = rng.choice([-1, 1]) * rng.uniform(30.0, 300.0)
+    x[pl.X_WD] = rng.uniform(-1e4, 1e4)
+    x[pl.X_SPP] = rng.uniform(0.05, 0.95)
+    x[pl.X_SPR] = rng.uniform(0.05, 0.95)
+    x[pl.X_QP1:pl.X_QR4 + 1] = rng.uniform(0.0, 1e-4, 4)
+    u = np.array([rng.uniform(-W_MAX, W_MAX), rng.uniform(0, 1), rng.uniform(0, 1)])
+    return x, u
+
+
+def test_rhs_is_pure(model):
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        x, u = random_valid_state(rng)
+        x_copy, u_copy = x.copy(), u.copy()
+        a = pl.rhs(0.0, x, u, model)
+        b = pl.rhs(123.0, x, u, model)  # time invariant
+        assert np.array_equal(a, b) and np.all(np.isfinite(a))
+        assert np.array_equal(x, x_copy) and np.array_equal(u, u_copy)
+        assert a is not pl.rhs(0.0, x, u, model)
+        alg = pl.algebraic(x, u, model)
+        assert alg == pl.algebraic(x, u, model) and np.array_equal(x, x_copy)
+    # The parameter object form gives the same result as the compiled model.
+    assert np.array_equal(pl.rhs(0.0, x, u, P), pl.rhs(0.0, x, u, model))
+
+
+def test_rhs_as_solve_ivp_right_hand_side(model):
+    x0 = pl.rest_state(0.4, model)
+    u = np.array([1000.0 * RPM, 0.0, 0.0])
+    sol = solve_ivp(pl.rhs, (0.0, 0.3), x0, method="LSODA", args=(u, model), rtol=1e-8,
+                    atol=pl._JACOBIAN_SCALE * 1e-8, t_eval=[0.3])
+    assert sol.success
+    fast = pl.simulate(x0, np.tile(u, (300, 1)), model, substeps=8)[-1]
+    assert sol.y[pl.X_POS, -1] == pytest.approx(fast[pl.X_POS], abs=1e-5)
+    assert sol.y[pl.X_VEL, -1] == pytest.approx(fast[pl.X_VEL], rel=1e-3)
+    assert sol.y[pl.X_VEL, -1] > 0.03  # moving
+
+
+def dense_central_difference(x, u, model):
+    jac = np.empty((pl.N_STATES, pl.N_STATES))
+    for j in range(pl.N_STATES):
+        step = 1e-6 * max(abs(x[j]), pl._JACOBIAN_SCALE[j])
+        hi, lo = x.copy(), x.copy()
+        hi[j] += step
+        lo[j] -= step
+        jac[:, j] = (pl.rhs(0, hi, u, model) - pl.rhs(0, lo, u, model)) / (2 * step)
+    return jac
+
+
+def assert_jacobians_close(a, b, rtol):
+    """Entrywise |a - b| <= rtol |b| on entries above a threshold; a small absolute slack for the
+    rest, relative to the largest entry of the row in state-scaled units."""
+    scale = pl._JACOBIAN_SCALE
+    a_s, b_s = a * scale[None, :] / scale[:, None], b * scale[None, :] / scale[:, None]
+    row = np.abs(b_s).max(axis=1, keepdims=True) + 1e-300
+    big = np.abs(b_s) > 1e-6 * row
+    assert np.all(np.abs(a_s - b_s)[big] <= rtol * np.abs(b_s)[big]), np.max(np.abs(a_s - b_s)[big] / np.abs(b_s)[big])
+    assert np.all(np.abs(a_s - b_s)[~big] <= 1e-6 * np.broadcast_to(row, a_s.shape)[~big])
+
+
+def test_state_jacobian_matches_dense_difference_and_sparsity(model):
+    rng = np.random.default_rng(4)
+    for _ in range(15):
+        x, u = random_valid_state(rng)
+        ours = dense_central_difference(x, u, model)
+        theirs = analysis.state_jacobian(x, u, model)
+        assert_jacobians_close(theirs, ours, 1e-6)
+        # Every coupling the model has is in the integrator's sparsity pattern.
+        assert np.all(theirs[~pl.JACOBIAN_SPARSITY] == 0.0)
+
+
+def test_coloured_jacobian_in_integrator_matches(model):
+    rng = np.random.default_rng(5)
+    n_colours = int(pl.JACOBIAN_COLOURS.max()) + 1
+    assert n_colours < pl.N_STATES
+    # Columns sharing a colour share no row.
+    for colour in range(n_colours):
+        members = pl.JACOBIAN_SPARSITY[:, pl.JACOBIAN_COLOURS == colour]
+        assert np.all(members.sum(axis=1) <= 1)
+    for _ in range(15):
+        x, u = random_valid_state(rng)
+        x_copy = x.copy()
+        f0 = np.empty(pl.N_STATES)
+        alg = np.empty(pl.N_ALGEBRAIC)
+        pl.rhs_into(x, u, model.vector, model.arrays, alg, f0)
+        jac = np.full((pl.N_STATES, pl.N_STATES), np.nan)
+        pl.jacobian_into(x, u, model.vector, model.arrays, f0, pl._JACOBIAN_SCALE, pl.JACOBIAN_SPARSITY,
+                         pl.JACOBIAN_COLOURS, n_colours, alg, np.empty(pl.N_STATES), np.empty(pl.N_STATES), jac)
+        assert np.array_equal(x, x_copy)
+        reference = analysis.state_jacobian(x, u, model)
+        assert np.all(jac[~pl.JACOBIAN_SPARSITY] == 0.0)
+        assert_jacobians_close(jac, reference, 1e-3)
+
+
+# --- 10. determinism ------------------------------------------------------------------------
+
+def test_two_plants_are_bit_identical():
+    rng = np.random.default_rng(6)
+    u = random_inputs(7, n=1500)
+    u[:, 2] = rng.uniform(0, 1, len(u))
+    plants = [pl.SvdpPlant(), pl.SvdpPlant()]
+    for plant in plants:
+        plant.reset(position_m=0.3)
+    for row in u:
+        for plant in plants:
+            plant.step(*row)
+        assert np.array_equal(plants[0].state, plants[1].state)
+    assert np.array_equal(plants[0].energy_j, plants[1].energy_j)
+    # The plant's 1 ms steps and the numba loop are the same integrator.
+    looped = pl.simulate(pl.rest_state(0.3), np.clip(u, [-W_MAX, 0, 0], [W_MAX, 1, 1]))
+    assert np.array_equal(looped[-1], plants[0].state)
+
+
+# --- 11. the unknown pump-side volumes (SPEC section 1) ----------------------------------------
+
+def test_pump_volume_choice_barely_matters(model):
+    # Case 1 with V_pP = V_rP = 0.05 l vs 0.2 l (default 0.1 l). Measured: velocity rms
+    # difference 0.0074 % of peak, chamber pressures 0.0024 / 0.0040 bar rms (0.036 bar at most).
+    # Bounds: the issue's 1 % on velocity, 0.05 bar rms on the pressures (12x margin).
+    segments = step_test_segments(2250.0, 2.0)
+    inputs = inputs_of(segments)
+    x0 = pl.rest_state(0.75, model)
+    runs = {}
+    for volume in (0.05e-3, 0.2e-3):
+        params = dataclasses.replace(P, pump_volume_piston_m3=volume, pump_volume_rod_m3=volume)
+        runs[volume] = pl.simulate(x0, inputs, params)
+    small, large = runs[0.05e-3], runs[0.2e-3]
+    assert np.all(np.isfinite(small)) and np.all(np.isfinite(large))
+    peak = np.max(np.abs(large[:, pl.X_VEL]))
+    velocity = rms(small[:, pl.X_VEL] - large[:, pl.X_VEL]) / peak
+    assert velocity < 0.01, f"{100 * velocity:.3f} %"
+    for index in (pl.X_PP, pl.X_PR):
+        difference = rms(small[:, index] - large[:, index]) / BAR
+        assert difference < 0.05, f"{pl.STATE_NAMES[index]}: {difference:.4f} bar"
