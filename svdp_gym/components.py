@@ -10,7 +10,7 @@ import math
 from numba import njit
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True)
 def interp_uniform_1d(values, start, step, x):
     """Linear interpolation on a uniform grid ``start + i * step``, clamped at both ends."""
     position = (x - start) / step
@@ -61,15 +61,17 @@ def bulk_modulus(pressure, oil_bulk_modulus, air_content_atm, adiabatic_constant
 def check_valve_flow(pressure_drop, gain, transition):
     """Plain check valve, eq. (2.11)-(2.12): Q = k_CV sqrt(dp) for dp > 0, closed otherwise.
 
-    The square root has infinite conductance at dp = 0. Below ``transition`` the law is the C1
-    quadratic ``k dp / sqrt(dp_t) (1.5 - 0.5 dp / dp_t)``, which meets the root with equal value
-    and slope at dp_t and keeps the conductance at zero finite (1.5 k / sqrt(dp_t)); this is
-    the laminar-transition regularisation Simscape and Modelica orifices use.
+    The square root has infinite conductance at dp = 0. Below ``transition`` dp_t the law is
+    the cubic ``k sqrt(dp_t) (2.5 xi^2 - 1.5 xi^3)``, xi = dp / dp_t, which meets the root with
+    equal value and slope at dp_t and opens with zero slope at dp = 0, so flow and conductance
+    are continuous everywhere (the valve cracks smoothly). A conductance that jumped at dp = 0
+    would make the integrator's Jacobian blind to a valve about to open and let it chatter.
     """
     if pressure_drop <= 0.0:
         return 0.0
     if pressure_drop < transition:
-        return gain * pressure_drop / math.sqrt(transition) * (1.5 - 0.5 * pressure_drop / transition)
+        xi = pressure_drop / transition
+        return gain * math.sqrt(transition) * xi * xi * (2.5 - 1.5 * xi)
     return gain * math.sqrt(pressure_drop)
 
 

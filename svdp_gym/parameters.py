@@ -88,8 +88,8 @@ class SvdpParameters:
     check_valve_gain: float = 13.2e-6
     """k_CV of eq. (2.11)-(2.12), m^2 sqrt(m^3/kg): Q = k_CV sqrt(dp)."""
     check_valve_transition_pa: float = 500.0
-    """Laminar transition of the square-root check valve law (regularisation, not in the thesis).
-    Below 5 mbar the flow follows a C1 quadratic through zero so the conductance stays finite."""
+    """Transition of the square-root check valve law (regularisation, not in the thesis): below
+    5 mbar the valve opens along a cubic with zero slope at 0 (components.check_valve_flow)."""
     spring_check_valve_crack_pa: float = 2.5e5
     """p_spring of eq. (2.13), table A.1 (the text's 1.5 bar is an erratum)."""
     spring_check_valve_time_constant_s: float = 1e-3

@@ -12,9 +12,12 @@ Integrator: the small pump-side volumes V_pP, V_rP behind check valves make the 
 (eigenvalues near -1e6 1/s while the check valves conduct), so explicit schemes would need
 microsecond steps. Each 1 ms control period is split into ``substeps`` (default 2) steps of the
 two-stage Rosenbrock method ROS2 (Verwer et al. 1999, gamma = 1 + 1/sqrt(2)): L-stable,
-second order, one LU factorisation of ``I - gamma h J`` per sub-step with the Jacobian ``J``
-from finite differences of the same right-hand side, re-evaluated every sub-step so that a
-check valve opening or an end stop engaging is always inside the linear model.
+second order for any matrix W = I - gamma h J (a W-method), one LU factorisation per Jacobian.
+The Jacobian comes from forward differences of the same right-hand side, 7 coloured
+evaluations for 14 states (:data:`JACOBIAN_SPARSITY`), and serves at most two consecutive
+steps. A step whose embedded error estimate on the pressures exceeds
+:data:`PRESSURE_ERROR_TOLERANCE_PA` (a check valve opening inside the step, which the
+Jacobian at its start cannot see) is first retried with a fresh Jacobian, then halved.
 """
 from __future__ import annotations
 
@@ -389,23 +392,16 @@ _MAX_HALVINGS = 6
 
 @njit(cache=True)
 def _ros2_step(x, u, pv, tabs, h, jac_scale, sparsity, colours, n_colours, alg, f0, fj, k1, k2, xt, w, piv,
-               x_new):
+               x_new, fresh):
     """One ROS2 step of length ``h`` from ``x`` into ``x_new``. Returns the largest pressure
-    error estimate |x_new - (x + h k1)| (Pa), or -1.0 if the step failed (singular, not finite)."""
+    error estimate |x_new - (x + h k1)| (Pa), or -1.0 if the step failed (singular, not finite).
+
+    ``fresh`` False reuses the factorised ``w`` of the previous step of the same ``h`` (a W-method
+    stays second order with any W; the error estimate still guards the step)."""
     n = x.shape[0]
-    jacobian_into(x, u, pv, tabs, f0, jac_scale, sparsity, colours, n_colours, alg, xt, fj, w)
-    for i in range(n):
-        # A positive diagonal entry is the d(beta)/dp term of a chamber being compressed at
-        # low pressure (appendix C.1's K_beta, growth rates of ~1e3-1e4 1/s below 1 bar).
-        # With gamma h J_ii > 1 it would flip the sign of the step and create spurious fixed
-        # points; ROS2 is a W-method (order 2 for any W), so that entry is left explicit.
-        if w[i, i] > 0.0:
-            w[i, i] = 0.0
-        for j in range(n):
-            w[i, j] *= -_GAMMA * h
-        w[i, i] += 1.0
-    if not _lu_factor_inplace(w, piv):
-        return -1.0
+    if fresh:
+        if not _factor_w(x, u, pv, tabs, h, jac_scale, sparsity, colours, n_colours, alg, f0, fj, xt, w, piv):
+            return -1.0
     for i in range(n):
         k1[i] = f0[i]
     _lu_solve_inplace(w, piv, k1)
@@ -423,6 +419,24 @@ def _ros2_step(x, u, pv, tabs, h, jac_scale, sparsity, colours, n_colours, alg, 
     for i in range(X_PP, X_PRP + 1):
         error = max(error, abs(0.5 * h * (k1[i] + k2[i])))
     return error
+
+
+@njit(cache=True)
+def _factor_w(x, u, pv, tabs, h, jac_scale, sparsity, colours, n_colours, alg, f0, fj, xt, w, piv):
+    """W = I - gamma h J at ``x`` (``f0 = f(x)``), LU-factorised in place. False if singular."""
+    n = x.shape[0]
+    jacobian_into(x, u, pv, tabs, f0, jac_scale, sparsity, colours, n_colours, alg, xt, fj, w)
+    for i in range(n):
+        # A positive diagonal entry is the d(beta)/dp term of a chamber being compressed at
+        # low pressure (appendix C.1's K_beta, growth rates of ~1e3-1e4 1/s below 1 bar).
+        # With gamma h J_ii > 1 it would flip the sign of the step and create spurious fixed
+        # points; ROS2 is a W-method (order 2 for any W), so that entry is left explicit.
+        if w[i, i] > 0.0:
+            w[i, i] = 0.0
+        for j in range(n):
+            w[i, j] *= -_GAMMA * h
+        w[i, i] += 1.0
+    return _lu_factor_inplace(w, piv)
 
 
 @njit(cache=True)
@@ -448,6 +462,8 @@ def advance(x, u, pv, tabs, duration, substeps, jac_scale, sparsity, colours, en
     w = np.empty((n, n))
     piv = np.empty(n, dtype=np.int64)
     n_colours = int(colours.max()) + 1
+    factored_h = -1.0
+    reused = False
     for _ in range(substeps):
         # Steps of big_h / 2**level; done counts the finished ones at the current level.
         level = 0
@@ -458,9 +474,18 @@ def advance(x, u, pv, tabs, duration, substeps, jac_scale, sparsity, colours, en
             for i in range(3):
                 step_energy[i] = 0.0
             _accumulate_energy(x, alg, pv, h, step_energy)  # before the Jacobian reuses alg
+            # a Jacobian serves at most one following step of the same length (age <= h)
+            fresh = h != factored_h or reused
             error = _ros2_step(x, u, pv, tabs, h, jac_scale, sparsity, colours, n_colours, alg, f0, fj, k1,
-                               k2, xt, w, piv, x_new)
-            if (error < 0.0 or error > PRESSURE_ERROR_TOLERANCE_PA) and level < _MAX_HALVINGS:
+                               k2, xt, w, piv, x_new, fresh)
+            factored_h = h
+            reused = not fresh
+            rejected = error < 0.0 or error > PRESSURE_ERROR_TOLERANCE_PA
+            if rejected and not fresh:  # retry with a Jacobian of this state before halving
+                factored_h = -1.0
+                continue
+            if rejected and level < _MAX_HALVINGS:
+                factored_h = -1.0
                 level += 1
                 done *= 2
                 continue

@@ -86,9 +86,12 @@ def test_check_valve_regularisation_is_c1():
     slope_above = (cv(DP_T + 2 * eps) - cv(DP_T + eps)) / eps
     assert slope_below == pytest.approx(root_slope, rel=1e-4)
     assert slope_above == pytest.approx(root_slope, rel=1e-4)
-    # At dp -> 0+ the flow is continuous (-> 0) and the conductance finite: 1.5 k / sqrt(dp_t).
+    # At dp -> 0+ flow and conductance both go to zero (the valve cracks smoothly):
+    # Q = k sqrt(dp_t) (2.5 xi^2 - 1.5 xi^3), xi = dp / dp_t.
     assert cv(1e-9) == pytest.approx(0.0, abs=1e-12)
-    assert cv(1e-3) / 1e-3 == pytest.approx(1.5 * K_CV / math.sqrt(DP_T), rel=1e-5)
+    xi = 1e-3 / DP_T
+    assert cv(1e-3) == pytest.approx(K_CV * math.sqrt(DP_T) * xi * xi * (2.5 - 1.5 * xi), rel=1e-12)
+    assert (cv(2e-3) - cv(1e-3)) / 1e-3 < 1e-4 * K_CV / math.sqrt(DP_T)
     # Monotone across the whole range.
     grid = np.linspace(-DP_T, 4 * DP_T, 2001)
     assert np.all(np.diff([cv(d) for d in grid]) >= 0)
