@@ -19,9 +19,10 @@ DIRECTIONS = {"positive": 1, "negative": -1, "full": 0}
 _OBS_BOUND = 100.0
 _RAD_S_TO_RPM = 60.0 / (2.0 * math.pi)
 END_STOP_TOLERANCE_M = 1e-4
-"""The piston is at an end stop within 0.1 mm of 0 or L_c (the stop penetration at full thrust
-is about 0.1 mm). Driven into 0 mm with the valve closed, the piston-side chamber cavitates and
-the integrated piston rests 1-30 um above 0 rather than past it, so 0 itself is not a test."""
+"""The piston is at an end stop within 0.1 mm of 0 or L_c. The stops are stiff springs
+(components.end_stop_force): at rest under the relief-limited thrust the piston sits F/k =
+0.07-0.11 mm past 0 or L_c, but while the driven chamber cavitates the thrust and so the
+penetration can be far smaller, so 0 itself is not a reliable test."""
 assert obs_layout.SIZE == 16 and len(obs_layout.PREVIEW_STEPS) == 4, "SvdpEnv._observation assumes this layout"
 
 
