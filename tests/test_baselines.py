@@ -66,15 +66,19 @@ def figures():
     return {name: design_figures(name) for name in CONTROLLER_DESIGNS}
 
 
-@pytest.mark.parametrize("name,loop,attr,published,kind", PUBLISHED)
-def test_design_figures_match_thesis(figures, name, loop, attr, published, kind):
-    value = getattr(getattr(figures[name], loop), attr)
+def assert_matches_published(value: float, published: float, kind: str) -> None:
+    """The issue's tolerances: 1.5 dB on gain margins, 5 deg on phase margins, 15 % on frequencies."""
     if kind == "gm":
         assert abs(value - published) <= GM_TOL_DB
     elif kind == "pm":
         assert abs(value - published) <= PM_TOL_DEG
     else:
         assert abs(value / published - 1.0) <= BW_TOL
+
+
+@pytest.mark.parametrize("name,loop,attr,published,kind", PUBLISHED)
+def test_design_figures_match_thesis(figures, name, loop, attr, published, kind):
+    assert_matches_published(getattr(getattr(figures[name], loop), attr), published, kind)
 
 
 @pytest.mark.parametrize("name,wn", [("high_performance_positive", 58.1), ("high_performance_negative", None)])

@@ -10,7 +10,7 @@ from baselines.design import LinearPlant, VISCOUS_FRICTION_N_S_M, design_figures
 from svdp_gym import analysis as an
 from svdp_gym import plant as pl
 from svdp_gym.tables import interp1
-from tests.test_baselines import BW_TOL, GM_TOL_DB, PM_TOL_DEG, PUBLISHED
+from tests.test_baselines import PUBLISHED, assert_matches_published
 
 RPM = 2.0 * math.pi / 60.0
 
@@ -38,13 +38,7 @@ def figures(plants):
 
 @pytest.mark.parametrize("name,loop,attr,published,kind", PUBLISHED)
 def test_design_figures_on_the_plant_linearisation(figures, name, loop, attr, published, kind):
-    value = getattr(getattr(figures[name], loop), attr)
-    if kind == "gm":
-        assert abs(value - published) <= GM_TOL_DB
-    elif kind == "pm":
-        assert abs(value - published) <= PM_TOL_DEG
-    else:
-        assert abs(value / published - 1.0) <= BW_TOL
+    assert_matches_published(getattr(getattr(figures[name], loop), attr), published, kind)
 
 
 def test_every_loop_is_stable_on_the_plant_linearisation(figures):
