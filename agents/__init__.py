@@ -1,0 +1,32 @@
+"""RL agents for the SvDP env: hyperparameters, residual RL on the thesis baselines, shipped models.
+
+- ``agents/hyperparams/<algo>.yaml``: reviewed hyperparameters, a ``default`` entry plus
+  per-env-id overrides (:func:`load_hyperparams`).
+- :class:`ResidualWrapper`: the agent's action is a scaled residual added to a baseline's
+  action (the baseline runs every 1 ms on the observation); :class:`AgentPolicy` replays a
+  trained agent (residual or not) on a plain env for evaluation.
+- ``agents/trained/*.zip``: shipped models, each with ``<name>.json`` (metadata + evaluation);
+  :func:`load_agent` rebuilds the policy from the zip path alone, :func:`shipped_agents`
+  lists them.
+
+Training and evaluation are driven by ``train.py`` in the repository root.
+"""
+from .config import ALGOS, ConfigError, build_env_kwargs, load_hyperparams, parse_kwargs
+from .residual import AgentPolicy, ResidualWrapper, compose
+from .store import TRAINED_DIR, load_agent, metadata_path, read_metadata, shipped_agents
+
+__all__ = [
+    "ALGOS",
+    "AgentPolicy",
+    "ConfigError",
+    "ResidualWrapper",
+    "TRAINED_DIR",
+    "build_env_kwargs",
+    "compose",
+    "load_agent",
+    "load_hyperparams",
+    "metadata_path",
+    "parse_kwargs",
+    "read_metadata",
+    "shipped_agents",
+]

@@ -1,0 +1,174 @@
+"""Residual RL on top of a thesis baseline, and the policy that replays a trained agent.
+
+Residual action
+---------------
+The agent does not command the plant directly: its action ``r`` in [-1, 1]^2 is scaled per
+dimension by ``residual_scale`` and added to the action ``b`` of a baseline controller
+(``baselines.make(name, direction)``) that reads the same observation::
+
+    action = clip(b(obs) + residual_scale * r, -1, 1)
+
+With a zero residual the agent *is* the baseline, so a freshly initialised agent (actor
+output ~0) starts at the baseline's performance and only has to learn a correction.
+
+Decision period
+---------------
+The baseline controllers are discretised at 1 ms (Tustin), so they must run every control
+period. :class:`ResidualWrapper` therefore wraps an env built with ``action_repeat=1`` and
+repeats itself: one agent step holds the residual for ``action_repeat`` periods while the
+baseline is updated every 1 ms from the latest observation. The agent's reward is the one the
+env would give with the same ``action_repeat``: the mean tracking + pressure reward over the
+periods run, and on termination ``-ceil(remaining periods / action_repeat)``.
+
+:class:`AgentPolicy` replays exactly this at evaluation time on a plain ``action_repeat=1``
+env (the agent is queried every ``action_repeat``-th call and its action held), so a trained
+agent, residual or not, is evaluated by the same :func:`svdp_gym.evaluation.evaluate` as the
+baselines, on the same env configuration and with 1 ms traces.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, Sequence
+
+import gymnasium as gym
+import numpy as np
+
+
+def _scale_vector(scale: float | Sequence[float], size: int = 2) -> np.ndarray:
+    arr = np.broadcast_to(np.asarray(scale, dtype=np.float64), (size,)).astype(np.float32)
+    if not np.all(np.isfinite(arr)) or np.any(arr < 0):
+        raise ValueError(f"residual_scale must be finite and >= 0, got {scale!r}")
+    return arr
+
+
+def compose(baseline_action: np.ndarray, residual: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """``clip(baseline_action + scale * clip(residual, -1, 1), -1, 1)`` as float32."""
+    r = np.clip(np.asarray(residual, dtype=np.float32), -1.0, 1.0)
+    return np.clip(np.asarray(baseline_action, dtype=np.float32) + scale * r, -1.0, 1.0).astype(np.float32)
+
+
+def _direction(env: gym.Env) -> str:
+    direction = getattr(env.unwrapped, "direction", None)
+    if direction is None:
+        raise ValueError("the residual wrapper needs an SvDP env (env.unwrapped.direction)")
+    return direction
+
+
+def make_baseline(name: str, direction: str):
+    """``baselines.make(name, direction)``; the blended controller exists for "full" only."""
+    import baselines
+
+    return baselines.make(name, direction)
+
+
+class ResidualWrapper(gym.Wrapper):
+    """Agent action = scaled residual added to a baseline's action (see module docstring).
+
+    ``env`` must run at ``action_repeat=1``; ``action_repeat`` here is the agent's decision
+    period in 1 ms control periods. ``info`` gains ``baseline_action`` and ``residual_action``
+    (of the last period) and ``cost`` is the largest over the repeated periods.
+    """
+
+    def __init__(self, env: gym.Env, baseline: str, residual_scale: float | Sequence[float] = 0.1,
+                 action_repeat: int = 1) -> None:
+        super().__init__(env)
+        if getattr(env.unwrapped, "action_repeat", 1) != 1:
+            raise ValueError("ResidualWrapper needs an env with action_repeat=1 (it repeats itself, "
+                             "so that the baseline runs every 1 ms)")
+        if isinstance(action_repeat, bool) or not isinstance(action_repeat, (int, np.integer)) or action_repeat < 1:
+            raise ValueError(f"action_repeat must be an integer >= 1, got {action_repeat!r}")
+        self.baseline_name = baseline
+        self.baseline = make_baseline(baseline, _direction(env))
+        self.residual_scale = _scale_vector(residual_scale, env.action_space.shape[0])
+        self.action_repeat = int(action_repeat)
+        self._obs: np.ndarray | None = None
+        self._start = True
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        self.baseline.reset()
+        self._obs = obs
+        self._start = True
+        return obs, info
+
+    def step(self, action):
+        if self._obs is None:
+            raise RuntimeError("step() called before reset()")
+        residual = np.asarray(action, dtype=np.float32).reshape(self.action_space.shape)
+        if not np.all(np.isfinite(residual)):
+            raise ValueError(f"action must be finite, got {residual!r}")
+        dense = 0.0
+        cost = 0.0
+        periods = 0
+        penalty = 0.0
+        obs, terminated, truncated, info = self._obs, False, False, {}
+        base = np.zeros(2, np.float32)
+        for _ in range(self.action_repeat):
+            base, _ = self.baseline.predict(obs, episode_start=np.array([self._start]))
+            self._start = False
+            obs, reward, terminated, truncated, info = self.env.step(compose(base, residual, self.residual_scale))
+            periods += 1
+            step_dense = float(info.get("reward_tracking", reward)) + float(info.get("reward_pressure", 0.0))
+            dense += step_dense
+            cost = max(cost, float(info.get("cost", 0.0)))
+            if terminated:
+                remaining = -(float(reward) - step_dense)  # the env's -remaining periods
+                penalty = -float(math.ceil(round(remaining) / self.action_repeat))
+            if terminated or truncated:
+                break
+        self._obs = obs
+        info = dict(info)
+        info["cost"] = cost
+        info["baseline_action"] = np.asarray(base, dtype=np.float32)
+        info["residual_action"] = self.residual_scale * np.clip(residual, -1.0, 1.0)
+        return obs, dense / periods + penalty, terminated, truncated, info
+
+
+class AgentPolicy:
+    """A trained agent (SB3 model, optionally residual) behind the SB3 ``predict`` interface,
+    for an env with ``action_repeat=1``.
+
+    Every ``action_repeat``-th call (counted from each ``episode_start``) asks the model for a
+    deterministic action and holds it; with a residual baseline the baseline runs every call
+    and the held residual is added as in :class:`ResidualWrapper`. Single observations only
+    (what :func:`svdp_gym.evaluation.rollout` passes).
+    """
+
+    def __init__(self, model: Any, action_repeat: int = 1, residual: str | None = None,
+                 residual_scale: float | Sequence[float] = 0.0, direction: str | None = None,
+                 name: str = "agent") -> None:
+        self.model = model
+        self.action_repeat = int(action_repeat)
+        self.residual = residual
+        self.residual_scale = _scale_vector(residual_scale)
+        self.baseline = make_baseline(residual, direction) if residual else None
+        self.name = name
+        self._count = 0
+        self._held: np.ndarray | None = None
+
+    def __repr__(self) -> str:
+        return f"AgentPolicy({self.name!r}, action_repeat={self.action_repeat}, residual={self.residual!r})"
+
+    def reset(self) -> None:
+        self._count = 0
+        self._held = None
+        if self.baseline is not None:
+            self.baseline.reset()
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        obs = np.asarray(observation, dtype=np.float32)
+        if obs.ndim != 1:
+            if obs.shape[0] != 1:
+                raise ValueError("AgentPolicy.predict takes one observation at a time")
+            obs = obs[0]
+        start = bool(np.any(episode_start)) if episode_start is not None else self._held is None
+        if start:
+            self._count = 0
+        if self._count % self.action_repeat == 0 or self._held is None:
+            action, _ = self.model.predict(obs, deterministic=deterministic)
+            self._held = np.asarray(action, dtype=np.float32).reshape(2)
+        self._count += 1
+        if self.baseline is None:
+            return np.clip(self._held, -1.0, 1.0), None
+        base, _ = self.baseline.predict(obs, episode_start=np.array([start]))
+        return compose(base, self._held, self.residual_scale), None

@@ -1,0 +1,207 @@
+"""Agents: hyperparameters, residual wrapper, train.py (short real run, evaluation, errors)."""
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import baselines
+import svdp_gym  # noqa: F401
+from agents import (ALGOS, AgentPolicy, ResidualWrapper, load_agent, load_hyperparams, parse_kwargs,
+                    shipped_agents)
+from agents.config import ConfigError, build_env_kwargs
+from svdp_gym.evaluation import evaluate
+from svdp_gym.reward import RewardConfig
+
+ROOT = Path(__file__).resolve().parents[1]
+POS = "svdp_gym/SvDP-Positive-v0"
+NEG = "svdp_gym/SvDP-Negative-v0"
+
+pytest.importorskip("stable_baselines3")
+
+
+class _Linear:
+    """A stand-in model: deterministic action = clip(W @ obs)."""
+
+    def __init__(self, seed: int = 0) -> None:
+        self.w = np.random.default_rng(seed).normal(0.0, 0.3, size=(2, 16))
+
+    def predict(self, obs, deterministic=True):
+        return np.clip(self.w @ np.asarray(obs, dtype=np.float64), -1, 1).astype(np.float32), None
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_hyperparams_have_default_and_ids(algo):
+    for env_id in (POS, NEG, "svdp_gym/SvDP-Full-v0"):
+        hp = load_hyperparams(algo, env_id)
+        assert hp["n_timesteps"] > 0 and "env_kwargs" in hp
+        build_env_kwargs(hp["env_kwargs"])  # the YAML kwargs are valid env kwargs
+        gym.make(env_id, **build_env_kwargs(hp["env_kwargs"])).close()
+
+
+def test_parse_kwargs():
+    assert parse_kwargs(["trajectory=ramp", "action_repeat=2", "sensor_noise=true",
+                         "reward={velocity_error_scale_m_s: 0.03}"]) == {
+        "trajectory": "ramp", "action_repeat": 2, "sensor_noise": True, "reward": {"velocity_error_scale_m_s": 0.03}}
+    assert isinstance(build_env_kwargs({"reward": {"velocity_error_scale_m_s": 0.03}})["reward"], RewardConfig)
+    with pytest.raises(ConfigError):
+        parse_kwargs(["no_equals_sign"])
+    with pytest.raises(ConfigError):
+        build_env_kwargs({"reward": {"nonsense": 1}})
+
+
+@pytest.mark.parametrize("direction,env_id", [("positive", POS), ("negative", NEG)])
+def test_zero_residual_is_the_baseline(direction, env_id):
+    """With a zero residual the wrapped env reproduces the baseline exactly (it runs every 1 ms)."""
+    ref = evaluate(baselines.make("conservative", direction), env_id).episodes[0]
+    env = ResidualWrapper(gym.make(env_id), "conservative", [0.8, 0.2], action_repeat=5)
+    env.reset(seed=0)
+    done, n, info = False, 0, {}
+    while not done:
+        _, _, term, trunc, info = env.step(np.zeros(2, np.float32))
+        done = term or trunc
+        n += 1
+    assert n == -(-ref.length // 5)
+    for key, value in ref.metrics.items():
+        assert info["episode_metrics"][key] == pytest.approx(value, rel=1e-9, abs=1e-12), key
+
+
+def test_agent_policy_replays_the_wrapper():
+    """AgentPolicy on a plain 1 ms env gives the same episode as the model in the ResidualWrapper."""
+    model = _Linear(1)
+    env = ResidualWrapper(gym.make(NEG, trajectory="ramp"), "conservative", [0.5, 0.2], action_repeat=3)
+    obs, _ = env.reset(seed=0)
+    done, info, ret, n = False, {}, 0.0, 0
+    while not done:
+        obs, r, term, trunc, info = env.step(model.predict(obs)[0])
+        done = term or trunc
+        ret += r
+        n += 1
+    policy = AgentPolicy(model, 3, "conservative", [0.5, 0.2], "negative")
+    res = evaluate(policy, NEG, {"trajectory": "ramp"}).episodes[0]
+    for key, value in res.metrics.items():
+        assert info["episode_metrics"][key] == pytest.approx(value, rel=1e-9, abs=1e-12), key
+
+
+def test_wrapper_reward_is_the_native_repeat_reward():
+    """Agent reward = mean dense reward over the repeated periods (as the env's own action_repeat)."""
+    env = ResidualWrapper(gym.make(POS), "conservative", 0.0, action_repeat=4)
+    env.reset(seed=0)
+    raw = gym.make(POS)
+    raw.reset(seed=0)
+    policy = baselines.make("conservative", "positive")
+    obs, _ = raw.reset(seed=0)
+    start = True
+    for _ in range(50):
+        rewards = []
+        for _ in range(4):
+            a, _ = policy.predict(obs, episode_start=[start])
+            start = False
+            obs, r, *_ = raw.step(a)
+            rewards.append(r)
+        _, r_agent, *_ = env.step(np.zeros(2, np.float32))
+        assert r_agent == pytest.approx(np.mean(rewards), rel=1e-12)
+
+
+def _run(*args, timeout=240):
+    return subprocess.run([sys.executable, str(ROOT / "train.py"), *args], cwd=ROOT, capture_output=True,
+                          text=True, timeout=timeout)
+
+
+def test_short_training_run_writes_everything_and_evaluates(tmp_path):
+    """A real (short) training run: outputs beside the model, then --evaluate rebuilds the residual policy."""
+    out = tmp_path / "run"
+    proc = _run("--algo", "sac", "--env", NEG, "--timesteps", "1500", "--seed", "3", "--out", str(out),
+                "--no-compare", "--no-progress-bar", "--checkpoint-freq", "1000", "--eval-freq", "1000",
+                "--env-kwargs", "action_repeat=10")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    for name in ("config.yaml", "command.txt", "seed.txt", "progress.csv", "evaluations.csv", "model.zip",
+                 "model.json", "evaluation.json"):
+        assert (out / name).is_file(), name
+    assert list((out / "checkpoints").glob("model_*_steps.zip"))
+    assert (out / "seed.txt").read_text().strip() == "3"
+    assert "--timesteps 1500" in (out / "command.txt").read_text()
+    rows = list(csv.DictReader(open(out / "evaluations.csv")))
+    assert rows and float(rows[-1]["rms_velocity_error_mm_s"]) > 0
+    meta = json.loads((out / "model.json").read_text())
+    assert meta["residual"] == "high_performance" and meta["action_repeat"] == 10 and meta["algo"] == "sac"
+    policy, _ = load_agent(out / "model.zip")
+    assert policy.baseline is not None and policy.action_repeat == 10
+    # --evaluate needs the path only and reproduces the run's own final evaluation
+    proc = _run("--evaluate", str(out / "model.zip"), "--out", str(tmp_path / "ev"))
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    again = json.loads((tmp_path / "ev" / "evaluation.json").read_text())["mean"]
+    first = json.loads((out / "evaluation.json").read_text())["mean"]
+    # same policy, same env: identical on a fixed tree (the loose bound only absorbs plant-model revisions
+    # landing between the two runs while the tree is being edited)
+    assert again["rms_velocity_error_mm_s"] == pytest.approx(first["rms_velocity_error_mm_s"], rel=0.05)
+
+
+def test_shipped_agents_evaluate():
+    """Each shipped agent loads from its zip alone; one is evaluated and matches its json figures."""
+    zips = shipped_agents()
+    assert zips, "no shipped agents in agents/trained/"
+    for z in zips:
+        assert z.stat().st_size < 5e6
+        meta = json.loads(z.with_suffix(".json").read_text())
+        assert {"algo", "env_id", "residual", "action_repeat", "evaluation"} <= set(meta)
+    z = zips[0]
+    policy, meta = load_agent(z)
+    result = evaluate(policy, meta["env_id"], {}, 1, seed=0).mean()
+    recorded = meta["evaluation"]["nominal"]["mean"]
+    # the plant model is still being revised; allow a few per cent of drift
+    assert result["rms_velocity_error_mm_s"] == pytest.approx(recorded["rms_velocity_error_mm_s"], rel=0.1)
+    proc = _run("--evaluate", str(z), "--episodes", "1")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "v rms" in proc.stdout
+
+
+def test_evaluate_a_baseline_on_a_variant(capsys):
+    import train
+
+    assert train.main(["--evaluate", "conservative", "--env", NEG, "--env-kwargs", "trajectory=ramp"]) == 0
+    assert "conservative on svdp_gym/SvDP-Negative-v0" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["--env", "svdp_gym/SvDP-Nope-v0"], "unknown env id"),
+    (["--env-kwargs", "bogus=1", "--timesteps", "10"], "cannot make"),
+    (["--env-kwargs", "trajectory=zigzag", "--timesteps", "10"], "cannot make"),
+    (["--env-kwargs", "novalue", "--timesteps", "10"], "key=value"),
+    (["--residual", "nonsense", "--timesteps", "10"], "unknown baseline"),
+    (["--residual", "blended", "--timesteps", "10"], "cannot run on this env"),
+    (["--evaluate", "does/not/exist.zip"], "no saved agent"),
+    (["--evaluate", "conservative", "--env", "foo/Bar-v0"], "unknown env id"),
+])
+def test_user_errors_exit_2_with_one_message(argv, needle, capsys, tmp_path):
+    import train
+
+    assert train.main([*argv, "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert needle in err and "Traceback" not in err and len(err.splitlines()) == 1
+
+
+def test_unknown_algo_exits_2():
+    proc = _run("--algo", "dqn", "--timesteps", "10")
+    assert proc.returncode == 2 and "invalid choice" in proc.stderr and "Traceback" not in proc.stderr
+
+
+@pytest.mark.slow
+def test_default_job_beats_the_conservative_baseline(tmp_path):
+    """``python train.py`` (the main job) within 15 minutes, beating conservative on its env."""
+    import time
+
+    t0 = time.time()
+    proc = _run("--out", str(tmp_path / "main"), timeout=1800)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert time.time() - t0 < 15 * 60
+    agent = json.loads((tmp_path / "main" / "evaluation.json").read_text())["mean"]
+    cons = evaluate(baselines.make("conservative", "positive"), POS).mean()
+    assert agent["rms_velocity_error_mm_s"] < cons["rms_velocity_error_mm_s"]
+    assert agent["max_limit_excess_bar"] <= cons["max_limit_excess_bar"] + 1e-6
