@@ -97,7 +97,7 @@ XFAIL = {
 RMS_KEYS = ("rms_velocity_error_mm_s", "rms_position_error_mm", "rms_p_piston_error_to_25bar_bar")
 CASES = [
     pytest.param(f, d, t, key, figures[key], id=f"{f}-{d}-{t}-{key}",
-                 marks=[pytest.mark.xfail(reason=XFAIL[(f, d, t, key)], strict=False)]
+                 marks=[pytest.mark.xfail(reason=XFAIL[(f, d, t, key)], strict=True)]
                  if (f, d, t, key) in XFAIL else [])
     for (f, d, t), figures in THESIS.items() for key in RMS_KEYS if key in figures
 ]
