@@ -106,6 +106,8 @@ def pump_flow(displacement_m3_rad, shaft_speed, pressure_difference, efficiency_
 @njit(cache=True)
 def proportional_valve_flow(spool, pressure_drop, flow_table, spool_start, spool_step, dp_start, dp_step):
     """2/2 PDV flow from the pressure-compensated map of figure 2.3, odd in the pressure drop."""
+    if spool <= 0.0:  # the map is 0 along spool = 0; the closed rod-side valve skips the lookup
+        return 0.0
     magnitude = interp_uniform_2d(flow_table, spool_start, spool_step, dp_start, dp_step,
                                   spool, abs(pressure_drop))
     return magnitude if pressure_drop >= 0.0 else -magnitude

@@ -377,16 +377,18 @@ def _accumulate_energy(x, alg, pv, h, energy):
     energy[2] += h * (alg[A_QP1] * (x[X_PP] - p_tank) + alg[A_QR1] * (x[X_PR] - p_tank))
 
 
-PRESSURE_ERROR_TOLERANCE_PA = 2e4
+PRESSURE_ERROR_TOLERANCE_PA = 3e4
 """Local error bound of one ROS2 step on the four pressures (embedded first-order estimate).
 
 A check valve that opens inside a step is invisible to the Jacobian taken at its start (zero
 conductance while closed): when the spring check valve of a pump volume closes with its lagged
 flow still draining V_pP, the step overshoots far past the suction valve's opening, to -50 bar
 and below at 2 sub-steps, and the floored bulk modulus (0.1 bar) then keeps it there for tens
-of milliseconds. A step whose estimate exceeds this bound is redone as two halves (down to
-1/64 of the sub-step). Smooth runs are untouched (about 1 step in 1000 is split in the step
-tests of appendix B.4); aggressive random inputs split about 8 % of the sub-steps."""
+of milliseconds. A step whose estimate exceeds this bound (0.3 bar) is retried with a fresh
+Jacobian, then redone as two halves (down to 1/64 of the sub-step). Smooth runs are nearly
+untouched (the step tests of appendix B.4); uniformly random actions split several per cent of
+the sub-steps. 0.2 bar cost 20 % of the env's speed under random actions; 0.5 bar let the
+results of the V_pP = 0.05 l and 0.2 l variants differ by numerical noise alone."""
 _MAX_HALVINGS = 6
 
 
