@@ -11,7 +11,7 @@ from gymnasium import spaces
 from svdp_gym import observation as obs_layout
 from svdp_gym import plant as pl
 from svdp_gym.parameters import RandomizationRanges, SvdpParameters, randomize as randomize_params
-from svdp_gym.reward import BAR, EpisodeMetrics, RewardConfig, termination_penalty
+from svdp_gym.reward import EpisodeMetrics, RewardConfig, step_reward, termination_penalty
 from svdp_gym.sensors import PositionSensor, SensorConfig
 from svdp_gym.trajectories import Trajectory, make_trajectory
 
@@ -263,9 +263,6 @@ class SvdpEnv(gym.Env):
         ref_x = self._ref_position
         ref_v = self._ref_velocity
         config = self.reward_config
-        e_scale = config.velocity_error_scale_m_s
-        limit = config.pressure_limit_bar
-        weight = config.pressure_weight_per_bar
         window_start, window_stop = self._window
         window_last = window_stop - 1
         stop_low = self._stop_low
@@ -294,19 +291,12 @@ class SvdpEnv(gym.Env):
             position = s[0]
             p_p = s[2]
             p_r = s[3]
-            # reward.step_reward, inlined (same operations, see tests)
             velocity_error = ref_v[k] - s[1]
-            ratio = velocity_error / e_scale
-            ratio *= ratio
-            tracking_sum += 1.0 - (ratio if ratio < 1.0 else 1.0)
-            cost = (p_p if p_p < p_r else p_r) / BAR - limit
-            if cost > 0.0:
-                penalty = weight * cost
-                pressure_sum -= penalty if penalty < 1.0 else 1.0
-                if cost > cost_max:
-                    cost_max = cost
-            else:
-                cost = 0.0
+            tracking, pressure_term, cost = step_reward(velocity_error, p_p if p_p < p_r else p_r, config)
+            tracking_sum += tracking
+            pressure_sum += pressure_term
+            if cost > cost_max:
+                cost_max = cost
             if not ideal_sensor:
                 self._measured = measure(position, s[1], rng)  # SA2 runs every 1 ms period
             if window_start <= k < window_stop:

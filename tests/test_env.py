@@ -260,7 +260,7 @@ def test_observation_entries_decode_to_info():
 # ----------------------------------------------------------------------------- rewards
 
 
-def test_inlined_reward_matches_reward_module():
+def test_step_reward_terms_match_reward_module():
     config = RewardConfig()
     env = gym.make(NEGATIVE)
     _, rewards, infos, _, _ = rollout(env, lambda o: feed_forward(o, 1.0, 5.0, valve=-1.0), max_steps=4000)
