@@ -369,12 +369,27 @@ def _lu_factor_inplace(a, piv):
 ENERGY_NAMES = ("pump_hydraulic_energy_j", "valve_throttled_energy_j", "relief_throttled_energy_j")
 
 
+POWER_NAMES = ("pump_power_piston_w", "pump_power_rod_w", "valve_power_piston_w", "valve_power_rod_w",
+               "relief_power_w")
+
+
 @njit(cache=True)
-def _accumulate_energy(x, alg, pv, h, energy):
+def power_into(x, alg, pv, power):
+    """Hydraulic power of each pump (into the fluid > 0) and power throttled in the valves."""
     p_tank = pv[P_PT]
-    energy[0] += h * (alg[A_QPP] * (x[X_PP] - x[X_PPP]) + alg[A_QRP] * (x[X_PRP] - x[X_PR]))
-    energy[1] += h * (alg[A_QPV] * (x[X_PP] - p_tank) + alg[A_QRV] * (x[X_PR] - p_tank))
-    energy[2] += h * (alg[A_QP1] * (x[X_PP] - p_tank) + alg[A_QR1] * (x[X_PR] - p_tank))
+    power[0] = alg[A_QPP] * (x[X_PP] - x[X_PPP])
+    power[1] = alg[A_QRP] * (x[X_PRP] - x[X_PR])
+    power[2] = alg[A_QPV] * (x[X_PP] - p_tank)
+    power[3] = alg[A_QRV] * (x[X_PR] - p_tank)
+    power[4] = alg[A_QP1] * (x[X_PP] - p_tank) + alg[A_QR1] * (x[X_PR] - p_tank)
+
+
+@njit(cache=True)
+def _accumulate_energy(x, alg, pv, h, energy, power):
+    power_into(x, alg, pv, power)
+    energy[0] += h * (power[0] + power[1])
+    energy[1] += h * (power[2] + power[3])
+    energy[2] += h * power[4]
 
 
 PRESSURE_ERROR_TOLERANCE_PA = 3e4
@@ -461,6 +476,7 @@ def advance(x, u, pv, tabs, duration, substeps, jac_scale, sparsity, colours, en
     xt = np.empty(n)
     x_new = np.empty(n)
     step_energy = np.empty(3)
+    power = np.empty(len(POWER_NAMES))
     w = np.empty((n, n))
     piv = np.empty(n, dtype=np.int64)
     n_colours = int(colours.max()) + 1
@@ -475,7 +491,7 @@ def advance(x, u, pv, tabs, duration, substeps, jac_scale, sparsity, colours, en
             rhs_into(x, u, pv, tabs, alg, f0)
             for i in range(3):
                 step_energy[i] = 0.0
-            _accumulate_energy(x, alg, pv, h, step_energy)  # before the Jacobian reuses alg
+            _accumulate_energy(x, alg, pv, h, step_energy, power)  # before the Jacobian reuses alg
             # a Jacobian serves at most one following step of the same length (age <= h)
             fresh = h != factored_h or reused
             error = _ros2_step(x, u, pv, tabs, h, jac_scale, sparsity, colours, n_colours, alg, f0, fj, k1,
@@ -666,20 +682,11 @@ class SvdpPlant:
 
     def outputs(self) -> dict[str, float]:
         """Every state and derived quantity (flows, pump hydraulic power, throttled power)."""
+        alg = np.empty(N_ALGEBRAIC)
+        algebraic_into(self.state, self._u, self.model.vector, self.model.arrays, alg)
+        power = np.empty(len(POWER_NAMES))
+        power_into(self.state, alg, self.model.vector, power)
         out = dict(zip(STATE_NAMES, self.state.tolist()))
-        out.update(algebraic(self.state, self._u, self.model))
-        out.update(power_terms(self.state, out, self.model.params))
+        out.update(zip(ALGEBRAIC_NAMES, alg.tolist()))
+        out.update(zip(POWER_NAMES, power.tolist()))
         return out
-
-
-def power_terms(x: np.ndarray, alg: dict[str, float], params: SvdpParameters) -> dict[str, float]:
-    """Hydraulic power of each pump (into the fluid > 0) and power throttled in the valves."""
-    p_t = params.tank_pressure_pa
-    return {
-        "pump_power_piston_w": alg["pump_flow_piston_m3_s"] * (x[X_PP] - x[X_PPP]),
-        "pump_power_rod_w": alg["pump_flow_rod_m3_s"] * (x[X_PRP] - x[X_PR]),
-        "valve_power_piston_w": alg["valve_flow_piston_m3_s"] * (x[X_PP] - p_t),
-        "valve_power_rod_w": alg["valve_flow_rod_m3_s"] * (x[X_PR] - p_t),
-        "relief_power_w": alg["relief_flow_piston_m3_s"] * (x[X_PP] - p_t)
-        + alg["relief_flow_rod_m3_s"] * (x[X_PR] - p_t),
-    }
