@@ -138,9 +138,8 @@ def test_short_training_run_writes_everything_and_evaluates(tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     again = json.loads((tmp_path / "ev" / "evaluation.json").read_text())["mean"]
     first = json.loads((out / "evaluation.json").read_text())["mean"]
-    # same policy, same env: identical on a fixed tree (the loose bound only absorbs plant-model revisions
-    # landing between the two runs while the tree is being edited)
-    assert again["rms_velocity_error_mm_s"] == pytest.approx(first["rms_velocity_error_mm_s"], rel=0.05)
+    # same policy, same deterministic env: the same figure
+    assert again["rms_velocity_error_mm_s"] == pytest.approx(first["rms_velocity_error_mm_s"], rel=1e-6)
 
 
 def test_shipped_agents_evaluate():
@@ -155,8 +154,7 @@ def test_shipped_agents_evaluate():
     policy, meta = load_agent(z)
     result = evaluate(policy, meta["env_id"], {}, 1, seed=0).mean()
     recorded = meta["evaluation"]["nominal"]["mean"]
-    # the plant model is still being revised; allow a few per cent of drift
-    assert result["rms_velocity_error_mm_s"] == pytest.approx(recorded["rms_velocity_error_mm_s"], rel=0.1)
+    assert result["rms_velocity_error_mm_s"] == pytest.approx(recorded["rms_velocity_error_mm_s"], rel=1e-6)
     proc = _run("--evaluate", str(z), "--episodes", "1")
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "v rms" in proc.stdout
