@@ -117,7 +117,7 @@ def _run(*args, timeout=240):
 def test_short_training_run_writes_everything_and_evaluates(tmp_path):
     """A real (short) training run: outputs beside the model, then --evaluate rebuilds the residual policy."""
     out = tmp_path / "run"
-    proc = _run("--algo", "sac", "--env", NEG, "--timesteps", "1500", "--seed", "3", "--out", str(out),
+    proc = _run("--algo", "sac", "--env", NEG, "--residual", "high_performance", "--timesteps", "1500", "--seed", "3", "--out", str(out),
                 "--no-compare", "--no-progress-bar", "--checkpoint-freq", "1000", "--eval-freq", "1000",
                 "--env-kwargs", "action_repeat=10")
     assert proc.returncode == 0, proc.stderr[-3000:]
