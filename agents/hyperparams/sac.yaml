@@ -1,9 +1,9 @@
 # SAC hyperparameters for the SvDP envs (rl-baselines3-zoo style: `default` + per-id overrides).
 #
 # Plain RL (no residual): the agent commands the servo and the valve itself from the
-# observation. This is the configuration of the shipped `sac_SvDP-Positive-v0` and
-# `sac_SvDP-Negative-v0` agents (100k agent steps of 5 ms, about 20 minutes each on one core
-# of the 2-core machine, which is why it is not the default job of train.py).
+# observation. This is the configuration of the shipped `sac_SvDP-Positive-v0`,
+# `sac_SvDP-Negative-v0` and `sac_SvDP-Full-v0` agents (100k agent steps of 5 ms, about 23
+# minutes each on one core of the 2-core machine, which is why it is not the default job).
 #
 # reward: velocity_error_scale_m_s 0.05 instead of the env's 0.1 m/s (sharper near the
 # optimum, still unsaturated for the errors of an untrained policy); the pressure weight is
