@@ -598,8 +598,8 @@ def test_two_plants_are_bit_identical():
 
 def test_pump_volume_choice_barely_matters(model):
     # Case 1 with V_pP = V_rP = 0.05 l vs 0.2 l (default 0.1 l). Measured: velocity rms
-    # difference 0.0074 % of peak, chamber pressures 0.0024 / 0.0040 bar rms (0.036 bar at most).
-    # Bounds: the 1 % on velocity, 0.05 bar rms on the pressures (12x margin).
+    # difference 0.015 % of peak, chamber pressures 0.0055 / 0.0097 bar rms.
+    # Bounds: the 1 % on velocity, 0.05 bar rms on the pressures (5x margin).
     segments = step_test_segments(2250.0, 2.0)
     inputs = inputs_of(segments)
     x0 = pl.rest_state(0.75, model)
