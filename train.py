@@ -29,7 +29,6 @@ import argparse
 import csv
 import json
 import math
-import os
 import shlex
 import sys
 import time
@@ -305,7 +304,6 @@ def make_eval_callback(config: dict, out: Path):
 
 
 def train(args) -> int:
-    import numpy as np
     import torch
     import yaml
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback

@@ -21,7 +21,6 @@ Jacobian at its start cannot see) is first retried with a fresh Jacobian, then h
 """
 from __future__ import annotations
 
-import dataclasses
 import functools
 import math
 from dataclasses import dataclass
@@ -659,15 +658,11 @@ class SvdpPlant:
                             ("spool_rod", spool_rod)):
             if not math.isfinite(value):
                 raise ValueError(f"{name} must be finite, got {value}")
-        u = self._u
-        u[0] = min(max(servo_speed_ref_rad_s, -limit), limit)
-        u[1] = min(max(spool_piston, 0.0), 1.0)
-        u[2] = min(max(spool_rod, 0.0), 1.0)
-        clipping = StepClipping(u[0] != servo_speed_ref_rad_s, u[1] != spool_piston, u[2] != spool_rod)
-        finite = advance(self.state, u, self.model.vector, self.model.arrays, CONTROL_PERIOD_S,
-                         self.substeps, _JACOBIAN_SCALE, JACOBIAN_SPARSITY, JACOBIAN_COLOURS, self.energy_j)
-        self.time_s += CONTROL_PERIOD_S
-        return finite, clipping
+        servo = min(max(servo_speed_ref_rad_s, -limit), limit)
+        spool_p = min(max(spool_piston, 0.0), 1.0)
+        spool_r = min(max(spool_rod, 0.0), 1.0)
+        clipping = StepClipping(servo != servo_speed_ref_rad_s, spool_p != spool_piston, spool_r != spool_rod)
+        return self.advance_period(servo, spool_p, spool_r), clipping
 
     def advance_period(self, servo_speed_ref_rad_s: float, spool_piston: float, spool_rod: float) -> bool:
         """The hot path of :meth:`step` for callers that already validated and limited the

@@ -10,7 +10,6 @@ import math
 from functools import lru_cache
 
 import gymnasium as gym
-import numpy as np
 import pytest
 
 import baselines
