@@ -71,6 +71,9 @@ def linear_models(model: pl.PlantModel) -> None:
     wn, zeta = plus.hydromechanical_mode()
     print(f"   G_s+ (+2500 rpm): wn {wn:6.2f} rad/s ({wn / 2 / math.pi:4.2f} Hz) / 50.69 (8.07 Hz), "
           f"zeta {zeta:5.3f} / 0.11, gain {1e6 * plus.dc_gain()[0, 0]:6.1f} / 707.2 um/rad")
+    full_wn, _ = an.linearize(an.steady_state(0.650, 2500 * RPM, model=model), model,
+                              assumptions="full").hydromechanical_mode()
+    print(f"   G_s+ with every component (check valves kept): wn {full_wn:6.2f} rad/s")
     op = an.pressure_controlled_steady_state(0.650, -2500 * RPM, 25e5, model=model)
     thesis_dc = np.array([[0.75e-3, 134.4e-3], [-26.31e3, -135.27e6]])
     for reading in an.PUMP_SLOPES:
@@ -84,8 +87,14 @@ def linear_models(model: pl.PlantModel) -> None:
               f"zeta {zeta:5.3f} / 0.138, RGA(0) {rga:5.3f} / 1.036")
         print("      DC gains " + ", ".join(f"G{i + 1}{j + 1} {dc[i, j]:+.3g} / {thesis_dc[i, j]:+.3g}"
                                           for i in range(2) for j in range(2)))
+        z11 = g.zeros(0, 0)
+        z22 = g.zeros(1, 1)
+        poles = np.linalg.eigvals(g.A)
         print(f"      slow zeros: G12 {z12[np.argmin(np.abs(z12))].real:+.3f} / +0.43, "
-              f"G21 {z21[np.argmin(np.abs(z21 - 4.1))].real:+.3f} / +4.1")
+              f"G21 {z21[np.argmin(np.abs(z21 - 4.1))].real:+.3f} / +4.1, "
+              f"G11 {z11[np.argmin(np.abs(z11))].real:+.3f} / -0.24; slow pole "
+              f"{poles[np.argmin(np.abs(poles))].real:+.3f} / -0.23; G22 zeros s^2 + "
+              f"{-np.sum(z22).real:.1f} s + {np.prod(z22).real:.0f} / s^2 + 22.3 s + 3062")
 
 
 def main() -> None:
