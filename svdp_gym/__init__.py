@@ -5,13 +5,9 @@ and ``svdp_gym/SvDP-Full-v0``.
 """
 from gymnasium.envs.registration import register, registry
 
-__version__ = "0.1.0"
+from svdp_gym.constants import ENV_IDS
 
-ENV_IDS = {
-    "svdp_gym/SvDP-Positive-v0": "positive",
-    "svdp_gym/SvDP-Negative-v0": "negative",
-    "svdp_gym/SvDP-Full-v0": "full",
-}
+__version__ = "0.1.0"
 
 for _env_id, _direction in ENV_IDS.items():
     if _env_id not in registry:

@@ -1,0 +1,28 @@
+"""Task constants shared by the env, the reward, the baselines and the agents, defined once.
+
+The plant's physical constants (stroke, servo speed limit, ...) live in
+:class:`svdp_gym.parameters.SvdpParameters`; ``NOMINAL`` is its default instance, for the
+places that need the nominal value rather than an episode's (possibly randomised) one.
+"""
+from __future__ import annotations
+
+from svdp_gym.parameters import SvdpParameters
+
+NOMINAL = SvdpParameters()
+"""The thesis parameters (appendix A); read ``NOMINAL.stroke_m``, ``NOMINAL.servo_speed_limit_rad_s``."""
+
+CONTROL_PERIOD_S = 1e-3
+"""Control period Ts of the discrete implementation (chapter 8): the env steps at 1 kHz."""
+
+PRESSURE_LIMIT_BAR = 25.0
+"""Upper limit on the lowest chamber pressure (section 3.2), also the pressure loops' reference."""
+
+DIRECTION_SIGNS = {"positive": 1, "negative": -1, "full": 0}
+"""Motion direction of each task: sign of the piston velocity (0: both directions)."""
+
+ENV_IDS = {
+    "svdp_gym/SvDP-Positive-v0": "positive",
+    "svdp_gym/SvDP-Negative-v0": "negative",
+    "svdp_gym/SvDP-Full-v0": "full",
+}
+"""Registered env id -> motion direction."""
