@@ -10,12 +10,12 @@ from gymnasium import spaces
 
 from svdp_gym import observation as obs_layout
 from svdp_gym import plant as pl
+from svdp_gym.constants import CONTROL_PERIOD_S, DIRECTION_SIGNS
 from svdp_gym.parameters import RandomizationRanges, SvdpParameters, randomize as randomize_params
 from svdp_gym.reward import EpisodeMetrics, RewardConfig, step_reward, termination_penalty
 from svdp_gym.sensors import PositionSensor, SensorConfig
 from svdp_gym.trajectories import Trajectory, make_trajectory
 
-DIRECTIONS = {"positive": 1, "negative": -1, "full": 0}
 _OBS_BOUND = 100.0
 _RAD_S_TO_RPM = 60.0 / (2.0 * math.pi)
 END_STOP_TOLERANCE_M = 1e-4
@@ -53,7 +53,7 @@ class SvdpEnv(gym.Env):
 
     | Num | Action                         | Mapping                                    |
     |-----|--------------------------------|--------------------------------------------|
-    | 0   | servo speed reference          | action * 3000 rpm                          |
+    | 0   | servo speed reference          | action * servo limit (3000 rpm nominal)    |
     | 1   | piston-side valve spool command | (action + 1) / 2, i.e. -1 closed, +1 open |
 
     NaN, infinite or wrongly shaped actions raise ``ValueError`` and the env does not advance.
@@ -160,8 +160,8 @@ class SvdpEnv(gym.Env):
                  sensor_noise: bool | SensorConfig = False, randomize: bool | RandomizationRanges = False,
                  action_repeat: int = 1, params: SvdpParameters | None = None,
                  reward: RewardConfig | None = None, substeps: int = 2, render_mode: str | None = None) -> None:
-        if direction not in DIRECTIONS:
-            raise ValueError(f"direction must be one of {sorted(DIRECTIONS)}, got {direction!r}")
+        if direction not in DIRECTION_SIGNS:
+            raise ValueError(f"direction must be one of {sorted(DIRECTION_SIGNS)}, got {direction!r}")
         if isinstance(action_repeat, bool) or not isinstance(action_repeat, (int, np.integer)) or not 1 <= action_repeat <= 1000:
             raise ValueError(f"action_repeat must be an integer in [1, 1000], got {action_repeat!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -171,7 +171,7 @@ class SvdpEnv(gym.Env):
         if reward is not None and not isinstance(reward, RewardConfig):
             raise TypeError(f"reward must be a RewardConfig, got {type(reward).__name__}")
         self.direction = direction
-        self.trajectory: Trajectory = make_trajectory(trajectory, DIRECTIONS[direction], start)
+        self.trajectory: Trajectory = make_trajectory(trajectory, DIRECTION_SIGNS[direction], start)
         if isinstance(sensor_noise, SensorConfig):
             self.sensor_config = sensor_noise
         elif isinstance(sensor_noise, (bool, np.bool_)):
@@ -213,10 +213,15 @@ class SvdpEnv(gym.Env):
         self._k = 0
         self._previous_action = (0.0, 0.0)
         self._measured = (0.0, 0.0)
-        self._metrics = EpisodeMetrics(pl.CONTROL_PERIOD_S)
+        self._metrics = EpisodeMetrics(CONTROL_PERIOD_S)
         self._clip_count = 0
         self._history: list[tuple[float, ...]] = []
         self._done = True
+
+    @property
+    def servo_speed_limit_rad_s(self) -> float:
+        """The episode's servo speed limit: action[0] = +-1 commands +-this speed (rad/s)."""
+        return self._speed_limit
 
     # ------------------------------------------------------------------ gymnasium API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -235,7 +240,7 @@ class SvdpEnv(gym.Env):
         self._k = 0
         self._previous_action = (0.0, 0.0)
         self._clip_count = 0
-        self._metrics = EpisodeMetrics(pl.CONTROL_PERIOD_S)
+        self._metrics = EpisodeMetrics(CONTROL_PERIOD_S)
         self._history = []
         self._done = False
         s = self.plant.state.tolist()
@@ -402,5 +407,5 @@ class SvdpEnv(gym.Env):
         ), dtype=np.float32)
 
     def _record(self, s: list[float], k: int) -> None:
-        self._history.append((k * pl.CONTROL_PERIOD_S, s[pl.X_POS], self._ref_position[k], s[pl.X_VEL],
+        self._history.append((k * CONTROL_PERIOD_S, s[pl.X_POS], self._ref_position[k], s[pl.X_VEL],
                               self._ref_velocity[k], s[pl.X_PP], s[pl.X_PR], s[pl.X_W], s[pl.X_SPP]))

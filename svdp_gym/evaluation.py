@@ -21,10 +21,10 @@ import gymnasium as gym
 import numpy as np
 
 import svdp_gym  # noqa: F401  (registers the env ids)
-from svdp_gym.observation import INDEX, SCALES, SERVO_SCALE_RAD_S
+from svdp_gym.constants import CONTROL_PERIOD_S, PRESSURE_LIMIT_BAR
+from svdp_gym.observation import INDEX, SCALES
 
 RAD_S_TO_RPM = 60.0 / (2.0 * math.pi)
-PRESSURE_LIMIT_BAR = 25.0
 
 INFO_KEYS: tuple[str, ...] = (
     "piston_position_m",
@@ -47,8 +47,8 @@ TRACE_KEYS: tuple[str, ...] = ("time_s", *INFO_KEYS, "servo_command_rpm", "valve
 and the measured position / velocity signal of the observation returned by that step
 (what the policy sees next: with ``sensor_noise`` the noisy position and SA2 estimate).
 
-``servo_command_rpm`` is action[0] clipped to [-1, 1] times 3000 rpm (the nominal limit;
-with ``randomize=True`` the env scales by the drawn limit), ``valve_command`` the spool
+``servo_command_rpm`` is action[0] clipped to [-1, 1] times the episode's servo speed limit
+(``env.unwrapped.servo_speed_limit_rad_s``: 3000 rpm nominal, drawn with ``randomize=True``), ``valve_command`` the spool
 command (action[1] + 1) / 2 in [0, 1]. ``time_s`` is the time at the end of each step.
 """
 
@@ -99,14 +99,6 @@ _POS, _VEL = INDEX["position"], INDEX["velocity"]
 _POS_SCALE, _VEL_SCALE = float(SCALES[_POS]), float(SCALES[_VEL])
 
 
-def _servo_command_scale_rpm(env: gym.Env) -> float:
-    base = env.unwrapped
-    limit = getattr(base, "_speed_limit", None)
-    if isinstance(limit, (int, float)) and math.isfinite(limit) and limit > 0:
-        return float(limit) * RAD_S_TO_RPM
-    return SERVO_SCALE_RAD_S * RAD_S_TO_RPM
-
-
 def rollout(policy: Any, env: gym.Env, seed: int, record: bool = False) -> EpisodeResult:
     """Run one episode of ``policy`` on ``env`` from ``env.reset(seed=seed)``.
 
@@ -121,6 +113,10 @@ def rollout(policy: Any, env: gym.Env, seed: int, record: bool = False) -> Episo
     if callable(reset):
         reset()
     obs, _ = env.reset(seed=int(seed))
+    servo_limit_rad_s = env.unwrapped.servo_speed_limit_rad_s
+    set_servo_limit = getattr(policy, "set_servo_limit", None)
+    if callable(set_servo_limit):
+        set_servo_limit(servo_limit_rad_s)  # a randomised or user-set limit reaches the baselines
     state = None
     start = np.ones(1, dtype=bool)
     not_start = np.zeros(1, dtype=bool)
@@ -129,8 +125,8 @@ def rollout(policy: Any, env: gym.Env, seed: int, record: bool = False) -> Episo
     terminated = truncated = False
     info: dict = {}
     rows: list[tuple[float, ...]] | None = [] if record else None
-    scale_rpm = _servo_command_scale_rpm(env) if record else 0.0
-    dt = float(getattr(env.unwrapped, "action_repeat", 1)) * 1e-3
+    scale_rpm = servo_limit_rad_s * RAD_S_TO_RPM
+    dt = float(getattr(env.unwrapped, "action_repeat", 1)) * CONTROL_PERIOD_S
     while not (terminated or truncated):
         action, state = policy.predict(obs, state=state, episode_start=start if length == 0 else not_start,
                                        deterministic=True)

@@ -8,10 +8,14 @@ from __future__ import annotations
 
 import numpy as np
 
-STROKE_M = 0.863
+from svdp_gym.constants import NOMINAL
+
+POSITION_SCALE_M = NOMINAL.stroke_m
 VELOCITY_SCALE_M_S = 0.25
 PRESSURE_SCALE_PA = 100e5
-SERVO_SCALE_RAD_S = 3000.0 * 2.0 * np.pi / 60.0
+SERVO_SCALE_RAD_S = NOMINAL.servo_speed_limit_rad_s
+"""Fixed normalisation of the measured servo speed (the nominal limit). The action is scaled by the
+episode's own limit, ``SvdpEnv.servo_speed_limit_rad_s``, which randomisation may change."""
 ACCELERATION_SCALE_M_S2 = 1.0
 POSITION_ERROR_SCALE_M = 0.01
 PREVIEW_STEPS = (10, 25, 50, 100)
@@ -19,12 +23,12 @@ PREVIEW_STEPS = (10, 25, 50, 100)
 
 # (name, scale in SI, unit, description)
 ENTRIES: tuple[tuple[str, float, str, str], ...] = (
-    ("position", STROKE_M, "m", "measured piston position"),
+    ("position", POSITION_SCALE_M, "m", "measured piston position"),
     ("velocity", VELOCITY_SCALE_M_S, "m/s", "piston velocity as the sensors give it"),
     ("p_piston", PRESSURE_SCALE_PA, "Pa", "piston-side chamber pressure (gauge)"),
     ("p_rod", PRESSURE_SCALE_PA, "Pa", "rod-side chamber pressure (gauge)"),
     ("servo_speed", SERVO_SCALE_RAD_S, "rad/s", "measured servo shaft speed"),
-    ("reference_position", STROKE_M, "m", "reference piston position now"),
+    ("reference_position", POSITION_SCALE_M, "m", "reference piston position now"),
     ("reference_velocity", VELOCITY_SCALE_M_S, "m/s", "reference piston velocity now"),
     ("reference_acceleration", ACCELERATION_SCALE_M_S2, "m/s^2", "reference piston acceleration now"),
     *(
@@ -33,7 +37,7 @@ ENTRIES: tuple[tuple[str, float, str, str], ...] = (
     ),
     ("velocity_error", VELOCITY_SCALE_M_S, "m/s", "reference velocity minus measured velocity"),
     ("position_error", POSITION_ERROR_SCALE_M, "m", "reference position minus measured position"),
-    ("previous_servo_action", 1.0, "-", "previous action[0] (servo reference / 3000 rpm)"),
+    ("previous_servo_action", 1.0, "-", "previous action[0] (servo reference / the servo speed limit)"),
     ("previous_valve_action", 1.0, "-", "previous action[1] (spool command mapped to [-1, 1])"),
 )
 

@@ -17,6 +17,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from svdp_gym.constants import PRESSURE_LIMIT_BAR
+
 BAR = 1e5
 
 
@@ -26,7 +28,7 @@ class RewardConfig:
 
     velocity_error_scale_m_s: float = 0.1
     """e_scale: velocity error at which the tracking reward reaches 0 (100 mm/s)."""
-    pressure_limit_bar: float = 25.0
+    pressure_limit_bar: float = PRESSURE_LIMIT_BAR
     """Upper limit on the lowest chamber pressure (thesis section 3.2)."""
     pressure_weight_per_bar: float = 0.05
     """Penalty per bar above the limit, per period (2 bar costs as much as e = 32 mm/s)."""
@@ -77,7 +79,7 @@ class EpisodeMetrics:
         self.velocity_max = max(self.velocity_max, abs(velocity_error))
         self.position_sq += position_error * position_error
         self.position_max = max(self.position_max, abs(position_error))
-        pressure_error = p_piston_pa - 25.0 * BAR
+        pressure_error = p_piston_pa - PRESSURE_LIMIT_BAR * BAR  # the pressure loops' reference (chapter 7)
         self.pressure_sq += pressure_error * pressure_error
         if cost_bar > 0.0:
             self.limit_samples += 1

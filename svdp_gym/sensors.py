@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from svdp_gym.constants import CONTROL_PERIOD_S
 from svdp_gym.trajectories import Trajectory, quintic
 
 SA2_TARGET_RMS_M_S = 5.8e-3
@@ -57,7 +58,7 @@ class SensorConfig:
     delta_m_s2: float = 2.0
     k1: float = 1.5
     k2: float = 1.1
-    sample_time_s: float = 1e-3
+    sample_time_s: float = CONTROL_PERIOD_S
     velocity_source: str = "sa2"
 
     def __post_init__(self) -> None:

@@ -39,10 +39,8 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-STROKE_M = 0.863
-"""Cylinder stroke L_c (appendix A); reference positions must lie in [0, STROKE_M]."""
-DT_S = 1e-3
-"""Control period Ts of chapter 8."""
+from svdp_gym.constants import CONTROL_PERIOD_S, NOMINAL
+
 CRUISE_SPEED_M_S = 0.1875
 """2500 rpm * 28 cm^3/rev / 6.2e-3 m^2 at 100 % efficiency (chapter 4)."""
 LOW_M = 0.100
@@ -67,7 +65,7 @@ class Trajectory:
     evaluation_window: tuple[int, int]
     direction: int
     name: str
-    dt_s: float = DT_S
+    dt_s: float = CONTROL_PERIOD_S
     _final: tuple[float, float, float] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -91,9 +89,9 @@ class Trajectory:
         if abs(t[0]) > 1e-9 or np.max(np.abs(np.diff(t) - self.dt_s)) > 1e-6 * self.dt_s + 1e-12:
             raise ValueError(f"time_s must start at 0 and be spaced by dt_s = {self.dt_s} s")
         pos = arrays["position_m"]
-        if pos.min() < 0.0 or pos.max() > STROKE_M:
+        if pos.min() < 0.0 or pos.max() > NOMINAL.stroke_m:
             raise ValueError(
-                f"position_m must lie in [0, {STROKE_M}] m, got [{pos.min():.4f}, {pos.max():.4f}]"
+                f"position_m must lie in [0, {NOMINAL.stroke_m}] m (the stroke L_c), got [{pos.min():.4f}, {pos.max():.4f}]"
             )
         if isinstance(self.direction, bool) or not isinstance(self.direction, (int, np.integer)):
             raise TypeError(f"direction must be an int in (-1, 0, 1), got {self.direction!r}")
@@ -187,8 +185,8 @@ def _smoothstep_integral(u: np.ndarray) -> np.ndarray:
 def _check_geometry(low_m: float, high_m: float, cruise_speed_m_s: float) -> None:
     low_m = float(low_m)
     high_m = float(high_m)
-    if not (0.0 <= low_m < high_m <= STROKE_M):
-        raise ValueError(f"low_m and high_m must satisfy 0 <= low_m < high_m <= {STROKE_M} m, got {low_m}, {high_m}")
+    if not (0.0 <= low_m < high_m <= NOMINAL.stroke_m):
+        raise ValueError(f"low_m and high_m must satisfy 0 <= low_m < high_m <= {NOMINAL.stroke_m} m, got {low_m}, {high_m}")
     _check_positive_float("cruise_speed_m_s", cruise_speed_m_s)
 
 
@@ -268,7 +266,7 @@ def quintic(
     cruise_speed_m_s: float = CRUISE_SPEED_M_S,
     low_m: float = LOW_M,
     high_m: float = HIGH_M,
-    dt_s: float = DT_S,
+    dt_s: float = CONTROL_PERIOD_S,
 ) -> Trajectory:
     """Positive (+1: 100 -> 650 -> 100 mm) or negative (-1: 650 -> 100 -> 650 mm) quintic trajectory.
 
@@ -292,7 +290,7 @@ def ramp(
     cruise_speed_m_s: float = CRUISE_SPEED_M_S,
     low_m: float = LOW_M,
     high_m: float = HIGH_M,
-    dt_s: float = DT_S,
+    dt_s: float = CONTROL_PERIOD_S,
 ) -> Trajectory:
     """Ramp trajectory: the quintic strokes with velocity steps; reported acceleration is 0."""
     d = _check_direction(direction)
@@ -317,7 +315,7 @@ def full(kind: str = "quintic", start: str = "100mm", **kwargs: Any) -> Trajecto
         raise TypeError("blend_time_s applies to kind='quintic' only")
     params: dict[str, Any] = dict(
         blend_time_s=BLEND_TIME_S, initial_dwell_s=INITIAL_DWELL_S, middle_dwell_s=MIDDLE_DWELL_S,
-        final_dwell_s=FINAL_DWELL_S, cruise_speed_m_s=CRUISE_SPEED_M_S, low_m=LOW_M, high_m=HIGH_M, dt_s=DT_S,
+        final_dwell_s=FINAL_DWELL_S, cruise_speed_m_s=CRUISE_SPEED_M_S, low_m=LOW_M, high_m=HIGH_M, dt_s=CONTROL_PERIOD_S,
     )
     unknown = set(kwargs) - set(params)
     if unknown:
@@ -336,7 +334,7 @@ def from_arrays(
     position_m: Any,
     velocity_m_s: Any = None,
     acceleration_m_s2: Any = None,
-    dt_s: float = DT_S,
+    dt_s: float = CONTROL_PERIOD_S,
     *,
     direction: int = 0,
     name: str = "custom",
@@ -374,7 +372,7 @@ def from_arrays(
 def from_callable(
     fn: Callable[[float], tuple[float, float, float]],
     duration_s: float,
-    dt_s: float = DT_S,
+    dt_s: float = CONTROL_PERIOD_S,
     *,
     direction: int = 0,
     name: str = "callable",

@@ -151,6 +151,18 @@ def test_out_of_range_actions_are_clipped_and_counted():
     assert obs_a[14] == -1.0  # the previous-action entry holds the clipped action
 
 
+def test_action_scales_by_the_episode_servo_limit():
+    """action[0] = 1 commands the params' servo limit, not the observation's nominal scale."""
+    import dataclasses
+    limit = 0.6 * SvdpParameters().servo_speed_limit_rad_s
+    env = gym.make(POSITIVE, params=dataclasses.replace(SvdpParameters(), servo_speed_limit_rad_s=limit)).unwrapped
+    env.reset(seed=0)
+    assert env.servo_speed_limit_rad_s == limit
+    for _ in range(300):  # the servo (100 Hz, zeta 0.35) settles on its reference
+        _, _, _, _, info = env.step(np.array([1.0, -1.0], dtype=np.float32))
+    assert info["servo_speed_rpm"] == pytest.approx(limit * 60.0 / (2.0 * math.pi), rel=1e-3)
+
+
 @pytest.mark.parametrize("bad", [
     [np.nan, 0.0], [0.0, np.inf], [-np.inf, 0.0], np.array([np.nan, 0.0], dtype=np.float32),
     [0.0, 0.0, 0.0], [[0.0, 0.0]], np.zeros((1, 2), dtype=np.float32), 0.5, [], None, "ab", [0.0, "x"],
@@ -613,4 +625,3 @@ def test_docstring_matches_spaces_and_reward_defaults():
     config = RewardConfig()
     assert f"e_scale = {config.velocity_error_scale_m_s:g} m/s" in doc
     assert f"w = {config.pressure_weight_per_bar:g} / bar" in doc
-    assert pl.CONTROL_PERIOD_S == 1e-3
