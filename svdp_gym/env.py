@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, Mapping
 
 import gymnasium as gym
 import numpy as np
@@ -10,6 +10,7 @@ from gymnasium import spaces
 
 from svdp_gym import observation as obs_layout
 from svdp_gym import plant as pl
+from svdp_gym.config import from_plain
 from svdp_gym.constants import CONTROL_PERIOD_S, DIRECTION_SIGNS
 from svdp_gym.parameters import RandomizationRanges, SvdpParameters, randomize as randomize_params
 from svdp_gym.reward import EpisodeMetrics, RewardConfig, step_reward, termination_penalty
@@ -17,6 +18,14 @@ from svdp_gym.sensors import PositionSensor, SensorConfig
 from svdp_gym.trajectories import Trajectory, make_trajectory
 
 _OBS_BOUND = 100.0
+RANDOM_TRAJECTORY = "random"
+"""``trajectory="random"``: a new reference drawn at every reset (``svdp_gym.references``)."""
+_float = np.float64  # info values: numbers that are also numpy scalars (TorchRL reads their dtype)
+_int = np.int64
+_NEUTRAL_STEP_INFO = {"cost": _float(0.0), "cost_max": _float(0.0), "reward_tracking": _float(0.0),
+                      "reward_pressure": _float(0.0), "action_clipped": _int(0), "clipped_actions_total": _int(0)}
+"""Per-step info keys with their neutral values, also in the reset info, so that vector-env
+infos (autoreset steps included) always hold every key."""
 _RAD_S_TO_RPM = 60.0 / (2.0 * math.pi)
 END_STOP_TOLERANCE_M = 1e-4
 """The piston is at an end stop within 0.1 mm of 0 or L_c. The stops are stiff springs
@@ -87,8 +96,10 @@ class SvdpEnv(gym.Env):
     and, while the limit holds and |e| <= e_scale, the return of an N-period episode is
     ``N (1 - rms(e)^2 / e_scale^2)``. With ``action_repeat = k`` the reward is the mean
     over the k periods. A terminated episode adds ``-1`` per remaining agent step, so
-    ending early never pays. ``info["cost"]`` is ``max(p_min - 25 bar, 0)`` in bar (the
-    largest over the repeated periods), for constrained-RL libraries.
+    ending early never pays. ``info["cost"]`` is ``max(p_min - 25 bar, 0)`` in bar, for
+    constrained-RL libraries; with ``action_repeat = k`` it is the mean over the k periods,
+    like the reward, so episode cost sums compare across k (sum * k * 1 ms = bar s above the
+    limit), and ``info["cost_max"]`` is the largest of the k.
 
     ## Starting State
 
@@ -112,14 +123,18 @@ class SvdpEnv(gym.Env):
 
     ## Info
 
-    Every step (values are plain Python floats / ints, SI units unless the key says otherwise):
+    Every step (values are ``numpy.float64`` / ``numpy.int64``: Python numbers that are also
+    numpy scalars, as TorchRL's info reader needs; SI units unless the key says otherwise):
     the true state after the step (``piston_position_m``, ``piston_velocity_m_s``,
     ``p_piston_bar``, ``p_rod_bar``, ``servo_speed_rpm``, ``valve_spool``), the reference
-    (``reference_position_m``, ``reference_velocity_m_s``), ``cost``, the reward terms
-    ``reward_tracking`` and ``reward_pressure`` (without the termination penalty),
-    ``action_clipped`` (entries clipped this step) and ``clipped_actions_total``. ``reset``
-    returns the state and reference keys, ``remaining_periods`` and ``params`` (the
-    episode's ``SvdpParameters``, randomised or not). With sensor noise the position sensor
+    (``reference_position_m``, ``reference_velocity_m_s``), ``cost`` and ``cost_max``, the
+    reward terms ``reward_tracking`` and ``reward_pressure`` (without the termination
+    penalty), ``action_clipped`` (entries clipped this step) and ``clipped_actions_total``.
+    ``reset`` returns the state and reference keys, every other per-step key at its neutral
+    value (0), so vector-env infos always hold them, ``remaining_periods`` and, with
+    ``trajectory="random"``, ``reference``: the drawn reference as a dict of plain values.
+    The episode's parameters (randomised or not) are ``env.unwrapped.params``, its servo
+    limit ``env.unwrapped.servo_speed_limit_rad_s``. With sensor noise the position sensor
     and its SA2 estimator run every 1 ms period, also when ``action_repeat > 1``.
 
     ## Arguments
@@ -132,13 +147,14 @@ class SvdpEnv(gym.Env):
     >>> observation.shape
     (16,)
     >>> observation, reward, terminated, truncated, info = env.step(env.action_space.sample())
-    >>> round(info["p_piston_bar"], 1) > 0
+    >>> bool(info["p_piston_bar"] > 0)
     True
 
     ```
 
     - ``direction``: "positive", "negative" or "full" (set by the id).
-    - ``trajectory``: "quintic" (default), "ramp", a ``Trajectory``, a dict of arrays
+    - ``trajectory``: "quintic" (default), "ramp", "random" (a new reference drawn from
+      ``self.np_random`` at every reset, ``svdp_gym.references``), a ``Trajectory``, a dict of arrays
       (``time_s``, ``position_m``, optional ``velocity_m_s``, ``acceleration_m_s2``) or
       ``(fn, duration_s)`` with ``fn(t) -> (position, velocity, acceleration)``.
     - ``start``: "100mm" or "650mm" (full trajectory; directional ids accept only their own).
@@ -147,6 +163,9 @@ class SvdpEnv(gym.Env):
     - ``randomize``: False, True (default ranges) or a ``RandomizationRanges``.
     - ``action_repeat``: control periods (1 ms) per agent step, default 1.
     - ``params``: base ``SvdpParameters``; ``reward``: a ``RewardConfig``.
+    - Every configuration object may also be given as a plain dict of its fields (YAML,
+      RLlib ``env_config``); unknown keys raise ``ValueError`` naming the accepted ones, and
+      ``svdp_gym.config.asdict(config)`` gives the dict back.
     - ``substeps``: integrator sub-steps per 1 ms (default 2).
 
     ## Version History
@@ -166,27 +185,28 @@ class SvdpEnv(gym.Env):
             raise ValueError(f"action_repeat must be an integer in [1, 1000], got {action_repeat!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
-        if params is not None and not isinstance(params, SvdpParameters):
-            raise TypeError(f"params must be SvdpParameters, got {type(params).__name__}")
-        if reward is not None and not isinstance(reward, RewardConfig):
-            raise TypeError(f"reward must be a RewardConfig, got {type(reward).__name__}")
+        base_params = SvdpParameters() if params is None else from_plain(SvdpParameters, params, "params")
+        reward_config = RewardConfig() if reward is None else from_plain(RewardConfig, reward, "reward")
+        if isinstance(sensor_noise, (bool, np.bool_)):
+            sensor_config = SensorConfig() if sensor_noise else SensorConfig.ideal()
+        else:
+            sensor_config = from_plain(SensorConfig, sensor_noise, "sensor_noise")
+        if isinstance(randomize, (bool, np.bool_)):
+            randomization = RandomizationRanges() if randomize else None
+        else:
+            randomization = from_plain(RandomizationRanges, randomize, "randomize")
         self.direction = direction
-        self.trajectory: Trajectory = make_trajectory(trajectory, DIRECTION_SIGNS[direction], start)
-        if isinstance(sensor_noise, SensorConfig):
-            self.sensor_config = sensor_noise
-        elif isinstance(sensor_noise, (bool, np.bool_)):
-            self.sensor_config = SensorConfig() if sensor_noise else SensorConfig.ideal()
-        else:
-            raise TypeError(f"sensor_noise must be a bool or a SensorConfig, got {type(sensor_noise).__name__}")
-        if isinstance(randomize, RandomizationRanges):
-            self.randomization: RandomizationRanges | None = randomize
-        elif isinstance(randomize, (bool, np.bool_)):
-            self.randomization = RandomizationRanges() if randomize else None
-        else:
-            raise TypeError(f"randomize must be a bool or RandomizationRanges, got {type(randomize).__name__}")
+        self.random_reference = isinstance(trajectory, str) and trajectory == RANDOM_TRAJECTORY
+        if self.random_reference:
+            if start is not None:
+                raise ValueError(f"start must be None with trajectory={RANDOM_TRAJECTORY!r} (the draw picks it), got {start!r}")
+            # Until the first reset draws one, the thesis trajectory of the direction stands in.
+            trajectory = "quintic"
+        self.sensor_config = sensor_config
+        self.randomization: RandomizationRanges | None = randomization
         self.action_repeat = int(action_repeat)
-        self.base_params = params if params is not None else SvdpParameters()
-        self.reward_config = reward if reward is not None else RewardConfig()
+        self.base_params = base_params
+        self.reward_config = reward_config
         self.render_mode = render_mode
 
         self.plant = pl.SvdpPlant(self.base_params, substeps=substeps)
@@ -197,15 +217,7 @@ class SvdpEnv(gym.Env):
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.observation_space = spaces.Box(-_OBS_BOUND, _OBS_BOUND, shape=(obs_layout.SIZE,), dtype=np.float32)
 
-        traj = self.trajectory
-        self._episode_periods = len(traj) if traj.direction == 0 else traj.evaluation_window[1]
-        self._window = traj.evaluation_window
-        # References as lists padded past the end (final position at rest), so that the step and
-        # the preview index them without bounds checks: k <= len(traj), k + preview <= len + 100.
-        pad = [0.0] * (max(obs_layout.PREVIEW_STEPS) + 1)
-        self._ref_position = traj.position_m.tolist() + [float(traj.position_m[-1])] * len(pad)
-        self._ref_velocity = traj.velocity_m_s.tolist() + pad
-        self._ref_acceleration = traj.acceleration_m_s2.tolist() + pad
+        self._set_trajectory(make_trajectory(trajectory, DIRECTION_SIGNS[direction], start))
         self._inv_scales = tuple((1.0 / obs_layout.SCALES).tolist())
         self._speed_limit = self.base_params.servo_speed_limit_rad_s
         self._stop_low = END_STOP_TOLERANCE_M
@@ -219,13 +231,23 @@ class SvdpEnv(gym.Env):
         self._done = True
 
     @property
+    def params(self) -> SvdpParameters:
+        """The episode's plant parameters (randomised at reset with ``randomize``)."""
+        return self.plant.params
+
+    @property
     def servo_speed_limit_rad_s(self) -> float:
         """The episode's servo speed limit: action[0] = +-1 commands +-this speed (rad/s)."""
         return self._speed_limit
 
     # ------------------------------------------------------------------ gymnasium API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        if options is not None and (not isinstance(options, Mapping) or len(options) > 0):
+            raise ValueError(f"options must be None or an empty dict (the env takes no reset options), got {options!r}")
         super().reset(seed=seed)
+        if self.random_reference:
+            from svdp_gym.references import draw as draw_reference  # TODO(lead): top-level once references.py lands
+            self._set_trajectory(draw_reference(DIRECTION_SIGNS[self.direction], self.np_random))
         params = self.base_params
         if self.randomization is not None:
             params = randomize_params(params, self.np_random, self.randomization)
@@ -247,8 +269,11 @@ class SvdpEnv(gym.Env):
         self._measured = self.sensor.measure(s[0], s[1], self.np_random)
         if self.render_mode == "rgb_array":
             self._record(s, 0)
-        info = {"params": params, "remaining_periods": self._episode_periods}
-        info.update(self._state_info(s, 0))
+        info = self._state_info(s, 0)
+        info.update(_NEUTRAL_STEP_INFO)
+        info["remaining_periods"] = self._episode_periods
+        if self.random_reference:
+            info["reference"] = dict(self.trajectory.description)
         return self._observation(s, 0), info
 
     def step(self, action):
@@ -280,7 +305,7 @@ class SvdpEnv(gym.Env):
         k = self._k
         last = state.tolist()  # the last finite state, restored if a period diverges
         energy_backup = plant.energy_j.tolist()
-        tracking_sum = pressure_sum = cost_max = 0.0
+        tracking_sum = pressure_sum = cost_sum = cost_max = 0.0
         terminated = False
         reason = None
         periods = 0
@@ -300,6 +325,7 @@ class SvdpEnv(gym.Env):
             tracking, pressure_term, cost = step_reward(velocity_error, p_p if p_p < p_r else p_r, config)
             tracking_sum += tracking
             pressure_sum += pressure_term
+            cost_sum += cost
             if cost > cost_max:
                 cost_max = cost
             if not ideal_sensor:
@@ -325,11 +351,12 @@ class SvdpEnv(gym.Env):
         reward = tracking + pressure
         truncated = not terminated and k >= end
         info = self._state_info(last, k)
-        info["cost"] = cost_max
-        info["reward_tracking"] = tracking
-        info["reward_pressure"] = pressure
-        info["action_clipped"] = clipped
-        info["clipped_actions_total"] = self._clip_count
+        info["cost"] = _float(cost_sum / n)
+        info["cost_max"] = _float(cost_max)
+        info["reward_tracking"] = _float(tracking)
+        info["reward_pressure"] = _float(pressure)
+        info["action_clipped"] = _int(clipped)
+        info["clipped_actions_total"] = _int(self._clip_count)
         if terminated:
             remaining = end - k if end > k else 0
             reward += termination_penalty(-(-remaining // self.action_repeat))  # ceil: agent steps left
@@ -351,16 +378,27 @@ class SvdpEnv(gym.Env):
         return render_history(history, self.reward_config.pressure_limit_bar)
 
     # ------------------------------------------------------------------ helpers
+    def _set_trajectory(self, traj: Trajectory) -> None:
+        self.trajectory = traj
+        self._episode_periods = len(traj) if traj.direction == 0 else traj.evaluation_window[1]
+        self._window = traj.evaluation_window
+        # References as lists padded past the end (final position at rest), so that the step and
+        # the preview index them without bounds checks: k <= len(traj), k + preview <= len + 100.
+        pad = [0.0] * (max(obs_layout.PREVIEW_STEPS) + 1)
+        self._ref_position = traj.position_m.tolist() + [float(traj.position_m[-1])] * len(pad)
+        self._ref_velocity = traj.velocity_m_s.tolist() + pad
+        self._ref_acceleration = traj.acceleration_m_s2.tolist() + pad
+
     def _state_info(self, s: list[float], k: int) -> dict[str, Any]:
         return {
-            "piston_position_m": s[pl.X_POS],
-            "piston_velocity_m_s": s[pl.X_VEL],
-            "reference_position_m": self._ref_position[k],
-            "reference_velocity_m_s": self._ref_velocity[k],
-            "p_piston_bar": s[pl.X_PP] * 1e-5,
-            "p_rod_bar": s[pl.X_PR] * 1e-5,
-            "servo_speed_rpm": s[pl.X_W] * _RAD_S_TO_RPM,
-            "valve_spool": s[pl.X_SPP],
+            "piston_position_m": _float(s[pl.X_POS]),
+            "piston_velocity_m_s": _float(s[pl.X_VEL]),
+            "reference_position_m": _float(self._ref_position[k]),
+            "reference_velocity_m_s": _float(self._ref_velocity[k]),
+            "p_piston_bar": _float(s[pl.X_PP] * 1e-5),
+            "p_rod_bar": _float(s[pl.X_PR] * 1e-5),
+            "servo_speed_rpm": _float(s[pl.X_W] * _RAD_S_TO_RPM),
+            "valve_spool": _float(s[pl.X_SPP]),
         }
 
     def _restore(self, state: list[float], energy: list[float]) -> None:
@@ -370,23 +408,21 @@ class SvdpEnv(gym.Env):
 
     @staticmethod
     def _validate_action(action) -> tuple[float, float]:
-        if type(action) is np.ndarray and action.shape == (2,):
+        if type(action) is np.ndarray and action.shape == (2,) and action.dtype.kind in "fiu":
             a0, a1 = action.tolist()
         else:
             if isinstance(action, (str, bytes, dict)):
                 raise ValueError(f"action must be an array of shape (2,), got {type(action).__name__}")
+            raw = np.asarray(action, dtype=object if not isinstance(action, np.ndarray) else None)
+            if raw.shape != (2,):
+                raise ValueError(f"action must have shape (2,), got {raw.shape}")
+            if raw.dtype.kind == "b" or any(isinstance(a, (bool, np.bool_)) for a in raw.tolist()):
+                raise ValueError(f"action must hold real numbers in [-1, 1], not booleans, got {action!r}")
             try:
                 arr = np.asarray(action, dtype=np.float64)
             except (TypeError, ValueError) as exc:
                 raise ValueError(f"action must be an array of shape (2,) of real numbers, got {action!r}") from exc
-            if arr.shape != (2,):
-                raise ValueError(f"action must have shape (2,), got {arr.shape}")
             a0, a1 = arr.tolist()
-        try:
-            a0 = float(a0)
-            a1 = float(a1)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"action must hold real numbers, got {action!r}") from exc
         if not (math.isfinite(a0) and math.isfinite(a1)):
             raise ValueError(f"action must be finite, got [{a0}, {a1}]")
         return a0, a1

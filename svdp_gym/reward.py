@@ -17,6 +17,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from svdp_gym.constants import PRESSURE_LIMIT_BAR
 
 BAR = 1e5
@@ -36,8 +38,11 @@ class RewardConfig:
     def __post_init__(self) -> None:
         for name in ("velocity_error_scale_m_s", "pressure_limit_bar", "pressure_weight_per_bar"):
             value = getattr(self, name)
-            if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value) or value <= 0:
+            if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+                raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
+            if not math.isfinite(value) or value <= 0:
                 raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+            object.__setattr__(self, name, float(value))
 
 
 def step_reward(velocity_error_m_s: float, lowest_pressure_pa: float, config: RewardConfig) -> tuple[float, float, float]:

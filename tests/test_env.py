@@ -25,7 +25,7 @@ POSITIVE, NEGATIVE, FULL = IDS
 HARD_KWARGS = dict(trajectory="ramp", sensor_noise=True, randomize=True, action_repeat=5)
 
 STEP_INFO_KEYS = ("piston_position_m", "piston_velocity_m_s", "reference_position_m", "reference_velocity_m_s",
-                  "p_piston_bar", "p_rod_bar", "servo_speed_rpm", "valve_spool", "cost",
+                  "p_piston_bar", "p_rod_bar", "servo_speed_rpm", "valve_spool", "cost", "cost_max",
                   "reward_tracking", "reward_pressure", "action_clipped", "clipped_actions_total")
 METRIC_KEYS = ("rms_velocity_error_mm_s", "max_velocity_error_mm_s", "rms_position_error_mm",
                "max_position_error_mm", "time_above_limit_s", "max_limit_excess_bar",
@@ -369,7 +369,8 @@ def test_non_finite_state_terminates_and_keeps_last_finite_state():
 
 
 def _plain(value):
-    return type(value) in (float, int, bool, str)
+    """A Python number that is also a numpy scalar (TorchRL's info reader needs the dtype), or a str."""
+    return type(value) in (np.float64, np.int64) or type(value) is str
 
 
 def test_info_keys_and_plain_python_types():
@@ -377,7 +378,8 @@ def test_info_keys_and_plain_python_types():
         env = gym.make(env_id, **kwargs)
         _, _, infos, terminated, truncated = rollout(env, lambda o: feed_forward(o, 1.0, 5.0), max_steps=None)
         assert truncated and not terminated
-        assert isinstance(infos[0]["params"], SvdpParameters) and type(infos[0]["remaining_periods"]) is int
+        assert type(infos[0]["remaining_periods"]) is int
+        assert set(STEP_INFO_KEYS) <= set(infos[0]), "the reset info holds every per-step key"
         for info in infos[1:]:
             for key in STEP_INFO_KEYS:
                 assert key in info, key
@@ -389,7 +391,7 @@ def test_info_keys_and_plain_python_types():
         for key in METRIC_KEYS:
             assert key in metrics
         assert all(type(v) is float for v in metrics.values()), {k: type(v) for k, v in metrics.items()}
-        assert all(_plain(v) for k, v in infos[0].items() if k != "params")
+        assert all(_plain(v) for k, v in infos[0].items() if k != "remaining_periods")
 
 
 def test_cost_is_the_limit_excess_in_bar():
@@ -449,7 +451,8 @@ def test_action_repeat_steps_and_mean_reward():
     _, r5, i5, _, _ = rollout(five, constant_policy, max_steps=100)
     np.testing.assert_allclose(r5, r1.reshape(100, 5).mean(axis=1), rtol=0, atol=1e-12)
     assert i5[-1]["piston_position_m"] == i1[-1]["piston_position_m"]
-    assert i5[-1]["cost"] == max(i["cost"] for i in i1[-5:])
+    assert i5[-1]["cost_max"] == max(i["cost"] for i in i1[-5:])
+    assert i5[-1]["cost"] == pytest.approx(np.mean([i["cost"] for i in i1[-5:]]), abs=1e-12)
 
 
 # ----------------------------------------------------------------------------- checkers
@@ -527,13 +530,19 @@ def test_without_noise_or_randomisation_the_seed_does_not_matter():
 
 def test_randomize_changes_params_across_resets():
     env = gym.make(POSITIVE, randomize=True)
-    params = [env.reset(seed=0)[1]["params"]] + [env.reset()[1]["params"] for _ in range(3)]
+    params = []
+    for seed in (0, None, None, None):
+        env.reset(seed=seed)
+        params.append(env.unwrapped.params)
     assert len({p.servo_natural_frequency_rad_s for p in params}) == 4
     assert len({p.equivalent_mass_scale for p in params}) == 4
-    assert env.unwrapped.plant.params == params[-1]
-    assert env.reset(seed=0)[1]["params"] == params[0]
-    plain = gym.make(POSITIVE)
-    assert plain.reset(seed=0)[1]["params"] == plain.reset(seed=1)[1]["params"] == SvdpParameters()
+    env.reset(seed=0)
+    assert env.unwrapped.params == params[0]
+    plain = gym.make(POSITIVE).unwrapped
+    plain.reset(seed=0)
+    first = plain.params
+    plain.reset(seed=1)
+    assert first == plain.params == SvdpParameters()
 
 
 # ----------------------------------------------------------------------------- copies, vector envs
