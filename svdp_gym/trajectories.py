@@ -66,6 +66,9 @@ class Trajectory:
     direction: int
     name: str
     dt_s: float = CONTROL_PERIOD_S
+    description: Mapping[str, float | int | str] = field(default_factory=dict, compare=False)
+    """Plain values that say how the reference was built (family, start_m, speed_m_s, ...), for
+    logs and the env's reset info; kept as a copy, ignored by ``==``."""
     _final: tuple[float, float, float] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -105,6 +108,7 @@ class Trajectory:
             raise ValueError(f"evaluation_window must satisfy 0 <= start < stop <= {n}, got {window}")
         if not isinstance(self.name, str):
             raise TypeError(f"name must be a str, got {type(self.name).__name__}")
+        object.__setattr__(self, "description", _plain_description(self.description))
         for key, arr in arrays.items():
             object.__setattr__(self, key, arr)
         object.__setattr__(self, "direction", int(self.direction))
@@ -144,6 +148,25 @@ class Trajectory:
 
 
 # ----------------------------------------------------------------------------- helpers
+
+
+def _plain_description(description: Any) -> dict[str, float | int | str]:
+    """A copy of ``description`` with str keys and finite float / int / str values only."""
+    if not isinstance(description, Mapping):
+        raise TypeError(f"description must be a mapping of str to float, int or str, got {type(description).__name__}")
+    out: dict[str, float | int | str] = {}
+    for key, value in description.items():
+        if not isinstance(key, str):
+            raise TypeError(f"description keys must be str, got {key!r}")
+        if isinstance(value, str):
+            out[key] = value
+        elif isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_)):
+            out[key] = int(value)
+        elif isinstance(value, (float, np.floating)) and math.isfinite(value):
+            out[key] = float(value)
+        else:
+            raise TypeError(f"description[{key!r}] must be a finite float, an int or a str, got {value!r}")
+    return out
 
 
 def _check_positive_float(name: str, value: Any, allow_zero: bool = False) -> float:
