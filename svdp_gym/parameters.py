@@ -54,7 +54,8 @@ class SvdpParameters:
     """V_rline, table A.1."""
     pump_volume_piston_m3: float = 0.1e-3
     """V_pP between the piston-side pump and its check valves (eq. 2.7). Not given in the
-    thesis; 0.1 l is a short hose and manifold (SPEC: pick 0.05-0.2 l)."""
+    thesis; 0.1 l is a short hose and manifold, and 0.05-0.2 l barely moves the results
+    (docs/model.md, tests/test_plant.py::test_pump_volume_choice_barely_matters)."""
     pump_volume_rod_m3: float = 0.1e-3
     """V_rP (eq. 2.8), same choice as V_pP."""
 
@@ -62,7 +63,8 @@ class SvdpParameters:
     displacement_piston_m3_rev: float = 28e-6
     """D_p, table 2.4 / A.1."""
     displacement_rod_m3_rev: float = 14.7e-6
-    """D_r, table A.1 (printed as a second "D_p": an erratum)."""
+    """D_r, table A.1, which prints it as a second "D_p"; it is D_r, since D_r / (alpha D_p)
+    = 1.05 (eq. 3.24)."""
     efficiency_offset_piston: float = 0.0
     """Added to the 28 cc volumetric efficiency map, result capped at 1 (figure 2.14's +-2 %)."""
     efficiency_offset_rod: float = 0.0
@@ -72,7 +74,9 @@ class SvdpParameters:
     servo_damping: float = 0.35
     """zeta_m of eq. (2.15), table 2.5 (loaded up to 0.65)."""
     servo_speed_limit_rad_s: float = 3000.0 * RPM_TO_RAD_S
-    """Servo speed reference limit, +-3000 rpm (table 2.4, section 8.1)."""
+    """Servo speed reference limit, +-3000 rpm: the pumps' maximum speed (table 2.4; section 2.2.3
+    calls 2250 rpm 75 % of the maximum). Table 2.4's 500 rpm minimum is a data-sheet figure that
+    the thesis itself runs below (+-250 rpm, table 5.1), so it is no model limit."""
 
     # --- valves -----------------------------------------------------------------------
     prv_flow_gain_m3_s_pa: float = 166.7e-6 / BAR_TO_PA
@@ -80,33 +84,37 @@ class SvdpParameters:
     prv_time_constant_s: float = 2e-3
     """tau_PRV, eq. (2.10)."""
     prv_crack_piston_pa: float = 170e5
-    """Piston-side relief setting, section 2 text."""
+    """Piston-side relief setting, 170 bar (chapter 2 introduction, section 2.1.1)."""
     prv_crack_rod_pa: float = 200e5
-    """Rod-side relief setting (table A.1's single 200e5)."""
+    """Rod-side relief setting, 200 bar (section 2.1.1; table A.1's single p_crack of 200e5)."""
     pdv_time_constant_s: float = 16e-3
     """tau_PDV, section 2.1.2 (first-order spool dynamics)."""
     check_valve_gain: float = 13.2e-6
-    """k_CV of eq. (2.11)-(2.12), m^2 sqrt(m^3/kg): Q = k_CV sqrt(dp)."""
+    """k_CV of eq. (2.11)-(2.12), table A.1, m^2 sqrt(m^3/kg): Q = k_CV sqrt(dp)."""
     check_valve_transition_pa: float = 500.0
     """Transition of the square-root check valve law (regularisation, not in the thesis): below
     5 mbar the valve opens along a cubic with zero slope at 0 (components.check_valve_flow)."""
     spring_check_valve_crack_pa: float = 2.5e5
-    """p_spring of eq. (2.13), table A.1 (the text's 1.5 bar is an erratum)."""
+    """p_spring of eq. (2.13), table A.1 and chapter 2's introduction: 2.5 bar, the floor of
+    table 5.1 (section 2.1.3's "1.5 bar" is an erratum)."""
     spring_check_valve_time_constant_s: float = 1e-3
     """tau_CV of eq. (2.14)."""
 
     # --- fluid ------------------------------------------------------------------------
     oil_bulk_modulus_pa: float = 5000e5
-    """beta_F of eq. (2.17), fitted in section 2.2.3."""
+    """beta_F of eq. (2.17), table A.1, as fitted in section 2.2.3 (section 2.1.6's 10 000 bar is
+    the value before the fit)."""
     air_content_atm: float = 0.005
-    """epsilon_A0 of eq. (2.19): 0.5 % air at atmospheric pressure."""
+    """epsilon_A0 of eq. (2.19): 0.5 % air at atmospheric pressure (table A.1, where it is
+    printed as eta_A)."""
     adiabatic_constant: float = 1.4
     """c_ad of eq. (2.18)."""
     atmospheric_pressure_pa: float = 1e5
     """p_atm of eq. (2.19)."""
     bulk_modulus_pressure_floor_pa: float = 1e4
-    """Eq. (2.19) is evaluated at the gauge pressure as listed (SPEC section 1) and is singular
-    at 0; pressures below 0.1 bar use the 0.1 bar value."""
+    """Eq. (2.19) is evaluated at the gauge pressure as listed, the reading under which both
+    linear models of section 5.5 give the same M_eq(650 mm) (docs/model.md); it is singular at
+    0, so pressures below 0.1 bar use the 0.1 bar value."""
     tank_pressure_pa: float = 0.0
     """p_T, gauge."""
 

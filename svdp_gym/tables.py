@@ -2,7 +2,7 @@
 
 The CSV files in ``svdp_gym/data`` are written by ``tools/build_tables.py``;
 ``svdp_gym/data/README.md`` documents how each was built and which thesis
-anchors it meets.  All values are SI.  The thesis interpolates its tables
+anchors it meets, ``docs/model.md`` where the anchors come from.  All values are SI.  The thesis interpolates its tables
 linearly, and so does this module (the numba plant has its own kernels that
 rely on the grids being uniform and starting at 0).
 
@@ -17,14 +17,17 @@ Pump volumetric efficiencies ``eta_piston_pump`` (28 cc/rev) and
     pressure; the plant should pass |p_chamber - p_pump_side|.  The pump flow
     is Q = D * eta * omega (eq. 2.16).  Below 250 rpm (no data) the 250 rpm
     row is held, so Q goes to 0 linearly with omega.  Values in [0, 1],
-    non-increasing in dp; eta(dp = 0) = 1.
+    non-increasing in dp; eta(dp = 0) < 1 by a pressure-independent filling
+    loss of 0.7-3.3 %.
 PDV flow ``pdv_flow_m3_s``, shape (n_x, n_pdp):
     static flow 2 -> 1 [m^3/s] vs spool position (0..1, fraction of full
     opening) and pressure drop across the valve [Pa].  >= 0, exactly 0 at
     x = 0 and at dp = 0, non-decreasing in both; 34 l/min at full opening.
 Spring check valve ``cv_spring_flow_m3_s``, shape (n_cv,):
     static flow [m^3/s] vs pressure drop across the valve [Pa]; 0 up to the
-    2.5 bar cracking pressure, 450 l/min at 4.5 bar; clamped beyond the grid.
+    2.5 bar cracking pressure ``cv_spring_crack_pa`` (read from the table, so a
+    plant with another p_spring can shift the curve), 450 l/min at 4.5 bar;
+    clamped beyond the grid.
 Equivalent mass ``equivalent_mass_kg`` and gravity load ``gravity_force_n``,
 shape (n_pos,):
     vs piston position x_p [m], 0 .. 0.863 m.  F_g > 0 pushes against positive
@@ -60,6 +63,7 @@ class LookupTables:
     position_grid_m: np.ndarray         # (n_pos,) 0 .. 0.863 m
     equivalent_mass_kg: np.ndarray      # (n_pos,) M_eq(x_p)
     gravity_force_n: np.ndarray         # (n_pos,) F_g(x_p), positive = pushing against positive motion
+    cv_spring_crack_pa: float           # largest tabulated pressure drop with zero spring CV flow
 
 
 def _read_lines(name: str) -> list[str]:
@@ -112,6 +116,9 @@ def load_tables() -> LookupTables:
         raise ValueError("the two pump maps must share their grids")
     x_v, dp_v, q_v = _read_2d("pdv_flow.csv")
     dp_cv, q_cv = _read_1d("cv_spring_flow.csv")
+    closed = np.flatnonzero(q_cv == 0.0)
+    if closed.size == 0 or closed[0] != 0 or np.any(np.diff(closed) != 1) or closed[-1] == q_cv.size - 1:
+        raise ValueError("cv_spring_flow.csv: the flow must be 0 from dp = 0 up to the cracking pressure, then > 0")
     x_m, meq = _read_1d("equivalent_mass.csv")
     x_g, fg = _read_1d("gravity_force.csv")
     if not np.array_equal(x_m, x_g):
@@ -122,6 +129,7 @@ def load_tables() -> LookupTables:
         pdv_spool_grid=x_v, pdv_dp_grid_pa=dp_v, pdv_flow_m3_s=q_v,
         cv_spring_dp_grid_pa=dp_cv, cv_spring_flow_m3_s=q_cv,
         position_grid_m=x_m, equivalent_mass_kg=meq, gravity_force_n=fg,
+        cv_spring_crack_pa=float(dp_cv[closed[-1]]),
     )
 
 

@@ -11,7 +11,7 @@ import pytest
 
 from svdp_gym import components as c
 from svdp_gym.parameters import SvdpParameters
-from svdp_gym.tables import load_tables
+from svdp_gym.tables import interp2, load_tables
 
 P = SvdpParameters()
 BAR = 1e5
@@ -20,7 +20,7 @@ BAR = 1e5
 # --- bulk modulus, eq. (2.17)-(2.19) -------------------------------------------------------
 
 def beta_expected(p: float) -> float:
-    """Eq. (2.17)-(2.19) written out at the gauge pressure p (SPEC section 1: no +1 bar)."""
+    """Eq. (2.17)-(2.19) written out at the gauge pressure p (no +1 bar; docs/model.md, "Bulk modulus")."""
     eps0, cad, p_atm, beta_f = P.air_content_atm, P.adiabatic_constant, P.atmospheric_pressure_pa, P.oil_bulk_modulus_pa
     eps = 1.0 / ((1.0 - eps0) / eps0 * (p_atm / p) ** (-1.0 / cad) + 1.0)  # eq. (2.19)
     beta_air = cad * p                                                     # eq. (2.18)
@@ -38,12 +38,14 @@ def test_bulk_modulus_matches_eq_2_17_to_2_19(p_bar):
 
 
 def test_bulk_modulus_values_and_shape():
-    # Hand figures: at 25 bar the air fraction is 1/(199 * 25^(1/1.4) + 1) = 5.0e-4 and
-    # beta = 1 / (2e-9 + 5.0e-4 * (1/(1.4 * 25e5) - 2e-9)) = 4667 bar (93.3 % of beta_F); at
-    # 100 bar 4968 bar (99.4 %); at 2.5 bar much softer (fig. 2.7); monotone toward beta_F.
-    assert beta(25 * BAR) == pytest.approx(4667e5, rel=1e-3)
-    assert beta(100 * BAR) == pytest.approx(4968e5, rel=1e-3)
-    assert beta(2.5 * BAR) < 0.6 * P.oil_bulk_modulus_pa
+    # Hand figures (bound 2e-4, their rounding): at 25 bar the air fraction is
+    # 1/(199 * 25^(1/1.4) + 1) = 5.041e-4 and beta = 1 / (2e-9 + 5.041e-4 * (1/(1.4 * 25e5) - 2e-9))
+    # = 4666 bar (93.3 % of beta_F); at 100 bar 4968 bar (99.4 %); at 2.5 bar, the spring check
+    # valves' floor, eps = 2.605e-3 and beta = 1059.7 bar (21 %, figure 2.7's soft end); monotone
+    # toward beta_F.
+    assert beta(25 * BAR) == pytest.approx(4666e5, rel=2e-4)
+    assert beta(100 * BAR) == pytest.approx(4968e5, rel=2e-4)
+    assert beta(2.5 * BAR) == pytest.approx(1059.7e5, rel=2e-4)
     grid = np.linspace(0.2, 250, 200) * BAR
     values = np.array([beta(p) for p in grid])
     assert np.all(np.diff(values) > 0) and values[-1] < P.oil_bulk_modulus_pa
@@ -81,14 +83,12 @@ def test_check_valve_regularisation_is_c1():
     root_slope = K_CV / (2 * math.sqrt(DP_T))
     # No jump: the change across [dp_t - eps, dp_t + eps] is the slope times 2 eps.
     assert abs(cv(DP_T + eps) - cv(DP_T - eps)) <= 1.001 * root_slope * 2 * eps
-    assert cv(DP_T) == pytest.approx(K_CV * math.sqrt(DP_T), rel=1e-14)
     slope_below = (cv(DP_T - eps) - cv(DP_T - 2 * eps)) / eps
     slope_above = (cv(DP_T + 2 * eps) - cv(DP_T + eps)) / eps
     assert slope_below == pytest.approx(root_slope, rel=1e-4)
     assert slope_above == pytest.approx(root_slope, rel=1e-4)
     # At dp -> 0+ flow and conductance both go to zero (the valve cracks smoothly):
     # Q = k sqrt(dp_t) (2.5 xi^2 - 1.5 xi^3), xi = dp / dp_t.
-    assert cv(1e-9) == pytest.approx(0.0, abs=1e-12)
     xi = 1e-3 / DP_T
     assert cv(1e-3) == pytest.approx(K_CV * math.sqrt(DP_T) * xi * xi * (2.5 - 1.5 * xi), rel=1e-12)
     assert (cv(2e-3) - cv(1e-3)) / 1e-3 < 1e-4 * K_CV / math.sqrt(DP_T)
@@ -102,7 +102,7 @@ def test_check_valve_regularisation_is_c1():
 @pytest.mark.parametrize("p_bar, expected", [(0.0, 0.0), (169.99, 0.0), (170.0, 0.0), (171.0, 1.0), (180.0, 10.0)])
 def test_relief_valve_static_law(p_bar, expected):
     q = c.relief_valve_static_flow(p_bar * BAR, P.prv_crack_piston_pa, P.tank_pressure_pa, P.prv_flow_gain_m3_s_pa)
-    # 166.7e-6 m^3/s per bar of excess pressure.
+    # 166.7e-6 m^3/s per bar of excess pressure (table A.1, per bar: docs/model.md).
     assert q == pytest.approx(expected * 166.7e-6, rel=1e-9, abs=1e-15)
 
 
@@ -118,9 +118,10 @@ def tables():
     return load_tables()
 
 
-def spring_cv(t, dp, crack=2.5e5):
+def spring_cv(t, dp, crack=P.spring_check_valve_crack_pa):
     grid = t.cv_spring_dp_grid_pa
-    return c.spring_check_valve_static_flow(dp, crack, 2.5e5, t.cv_spring_flow_m3_s, grid[0], grid[1] - grid[0])
+    return c.spring_check_valve_static_flow(dp, crack, t.cv_spring_crack_pa, t.cv_spring_flow_m3_s,
+                                            grid[0], grid[1] - grid[0])
 
 
 @pytest.mark.parametrize("dp_bar", [-5.0, 0.0, 1.0, 2.0, 2.49, 2.4999])
@@ -131,9 +132,9 @@ def test_spring_check_valve_closed_below_crack(tables, dp_bar):
 def test_spring_check_valve_opens_above_crack(tables):
     lpm = 1e-3 / 60
     flows = np.array([spring_cv(tables, dp) for dp in np.linspace(2.5e5, 6e5, 200)])
-    assert np.all(np.diff(flows) >= 0) and flows[-1] > 0
+    assert np.all(np.diff(flows) >= 0)
     assert spring_cv(tables, 2.6e5) > 0
-    assert spring_cv(tables, 4.5e5) == pytest.approx(450 * lpm, rel=0.02)  # figure 2.4's top point
+    assert spring_cv(tables, 4.5e5) == pytest.approx(450 * lpm, rel=1e-9)  # figure 2.4's top point, a grid node
     # A 3.5 bar spring shifts the curve by 1 bar.
     assert spring_cv(tables, 3.49e5, crack=3.5e5) == 0.0
     assert spring_cv(tables, 4.0e5, crack=3.5e5) == pytest.approx(spring_cv(tables, 3.0e5), rel=1e-12)
@@ -189,14 +190,16 @@ def test_interp_2d_is_linear_on_a_plane():
 def test_pump_flow_sign_efficiency_and_cap(tables):
     t = tables
     args = (t.eta_piston_pump, 0.0, t.pump_speed_grid_rad_s[1], 0.0, t.pump_dp_grid_pa[1])
-    d = 28e-6 / (2 * np.pi)
+    d = P.displacement_piston_m3_rev / (2 * np.pi)
     q_pos, eta_pos = c.pump_flow(d, 200.0, 50e5, *args, 0.0)
     q_neg, eta_neg = c.pump_flow(d, -200.0, -50e5, *args, 0.0)
-    assert q_pos == pytest.approx(d * eta_pos * 200.0) and q_neg == pytest.approx(-q_pos)
-    assert eta_pos == eta_neg and 0.5 < eta_pos < 1.0
+    # the map is looked up at |omega|, |dp| (python bilinear of svdp_gym.tables as the reference)
+    assert eta_pos == pytest.approx(interp2(t.pump_speed_grid_rad_s, t.pump_dp_grid_pa, t.eta_piston_pump,
+                                            200.0, 50e5), rel=1e-12)
+    assert q_pos == pytest.approx(d * eta_pos * 200.0, rel=1e-12) and q_neg == -q_pos and eta_neg == eta_pos
     _, eta_up = c.pump_flow(d, 200.0, 50e5, *args, 0.02)
-    assert eta_up == pytest.approx(min(eta_pos + 0.02, 1.0))
-    _, eta_cap = c.pump_flow(d, 200.0, 0.0, *args, 0.2)   # eta(dp=0) = 1: the offset is capped
+    assert eta_up == pytest.approx(eta_pos + 0.02, rel=1e-12)
+    _, eta_cap = c.pump_flow(d, 200.0, 0.0, *args, 0.2)   # eta(dp = 0) = 0.98 + 0.2: capped at 1
     assert eta_cap == 1.0
 
 
@@ -206,19 +209,20 @@ def test_proportional_valve_odd_in_pressure_drop(tables):
     q = c.proportional_valve_flow(0.5, 30e5, *args)
     assert q > 0 and c.proportional_valve_flow(0.5, -30e5, *args) == -q
     assert c.proportional_valve_flow(0.0, 30e5, *args) == 0.0
-    assert c.proportional_valve_flow(1.0, 100e5, *args) == pytest.approx(34e-3 / 60, rel=0.03)
+    # full opening, compensated: measured 34.0002 l/min (table 2.2: 34 l/min)
+    assert c.proportional_valve_flow(1.0, 100e5, *args) == pytest.approx(34e-3 / 60, rel=1e-4)
 
 
 def test_friction_direction_dependence():
-    bp, bn, fc, s = 9.9e3, 19.8e3, 450.0, 2e-3
+    bp, bn = P.viscous_friction_positive_n_s_m, P.viscous_friction_negative_n_s_m
+    fc, s = P.coulomb_friction_n, P.coulomb_velocity_scale_m_s
     f = lambda v: c.friction_force(v, bp, bn, fc, s)  # noqa: E731
     assert f(0.0) == 0.0
-    assert f(0.1) == pytest.approx(bp * 0.1 + fc * math.tanh(50.0))
-    assert f(-0.1) == pytest.approx(-bn * 0.1 - fc * math.tanh(50.0))
-    assert -f(-0.1) > f(0.1)   # twice the viscous coefficient retracting
-    assert f(1e-4) > 0 > f(-1e-4)
-    assert abs(f(1e-3)) < fc    # tanh smoothing: not yet the full Coulomb force at 1 mm/s
-    assert abs(f(1e-2)) > fc
+    assert f(0.1) == pytest.approx(bp * 0.1 + fc * math.tanh(50.0), rel=1e-12)
+    assert f(-0.1) == pytest.approx(-bn * 0.1 - fc * math.tanh(50.0), rel=1e-12)
+    # tanh smoothing over the velocity scale s: half a scale gives tanh(0.5) = 46 % of F_c
+    assert f(1e-3) == pytest.approx(bp * 1e-3 + fc * math.tanh(0.5), rel=1e-12)
+    assert f(-1e-3) == pytest.approx(-bn * 1e-3 - fc * math.tanh(0.5), rel=1e-12)
 
 
 def test_end_stop_force_sign_and_one_sidedness():
@@ -232,8 +236,6 @@ def test_end_stop_force_sign_and_one_sidedness():
     # Leaving the stop quickly: the damper would pull, the stop does not.
     assert c.end_stop_force(-1e-5, 1.0, L, k, d) == 0.0
     assert c.end_stop_force(L + 1e-5, -1.0, L, k, d) == 0.0
-    # Documented penetration at the relief-limited thrust A_p * 170 bar: about 0.1 mm.
-    assert P.piston_area_m2 * P.prv_crack_piston_pa / k == pytest.approx(1.054e-4, rel=1e-3)
 
 
 def test_first_order_lag():

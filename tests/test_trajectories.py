@@ -1,4 +1,4 @@
-"""Reference trajectories of chapter 4 and the SPEC section 4 timing check."""
+"""Reference trajectories of chapter 4 and the blend-time check against section 7.1.3 (docs/model.md)."""
 from __future__ import annotations
 
 import copy
@@ -25,14 +25,16 @@ def test_quintic_is_smooth_and_exact(direction):
     assert q.velocity_m_s.min() == pytest.approx(-V, abs=1e-12)
     # no velocity steps: per-sample change bounded by peak acceleration * dt
     a_peak = 15.0 / 8.0 * V / 0.8
-    assert np.abs(q.acceleration_m_s2).max() == pytest.approx(a_peak, rel=1e-4)
+    assert np.abs(q.acceleration_m_s2).max() == pytest.approx(a_peak, rel=1e-6)   # measured exact
     assert np.abs(np.diff(q.velocity_m_s)).max() <= a_peak * q.dt_s * 1.0001
-    # no acceleration steps: per-sample change bounded by peak jerk * dt (jerk = 60 v/T^2 * u(1-u)(1-2u))
+    # no acceleration steps: per-sample change bounded by peak jerk * dt (jerk = 60 v/T^2 * u(1-u)(1-2u));
+    # measured 3e-6 below the bound
     j_peak = 60.0 * V / 0.8**2 * 0.0962251
-    assert np.abs(np.diff(q.acceleration_m_s2)).max() <= j_peak * q.dt_s * 1.01
-    # the arrays agree with each other
-    assert np.allclose(np.gradient(q.position_m, q.dt_s), q.velocity_m_s, atol=1e-5)
-    assert np.allclose(np.gradient(q.velocity_m_s, q.dt_s), q.acceleration_m_s2, atol=1e-3)
+    assert np.abs(np.diff(q.acceleration_m_s2)).max() <= j_peak * q.dt_s * 1.0001
+    # the arrays agree with each other: central differences measured within 2.8e-7 m/s and
+    # 3.6e-6 m/s^2 (the O(dt^2) difference error); bounds 1e-6 and 1e-5
+    assert np.allclose(np.gradient(q.position_m, q.dt_s), q.velocity_m_s, rtol=0.0, atol=1e-6)
+    assert np.allclose(np.gradient(q.velocity_m_s, q.dt_s), q.acceleration_m_s2, rtol=0.0, atol=1e-5)
     # stroke length from the velocity integral
     moving = q.velocity_m_s * direction > 0
     v_moving = np.where(moving, q.velocity_m_s, 0.0)
@@ -101,7 +103,8 @@ def test_custom_trajectories():
     x = 0.3 + 0.05 * np.sin(np.pi * t)
     a = tr.from_arrays(t, x)
     assert len(a) == 2001 and a.evaluation_window == (0, 2001) and a.direction == 0
-    assert np.allclose(a.velocity_m_s, 0.05 * np.pi * np.cos(np.pi * a.time_s), atol=2e-3)
+    # velocity of the interpolated 50 ms samples: measured within 1.12e-3 m/s of the exact one
+    assert np.allclose(a.velocity_m_s, 0.05 * np.pi * np.cos(np.pi * a.time_s), rtol=0.0, atol=1.5e-3)
     b = tr.from_arrays(t + 5.0, x, 0.05 * np.pi * np.cos(np.pi * t), np.zeros_like(t), direction=1)
     assert b.time_s[0] == 0.0 and b.direction == 1
     fn = lambda s: (0.3 + 0.1 * s, 0.1, 0.0)  # noqa: E731
@@ -181,7 +184,7 @@ def test_validation_errors():
         tr.from_callable(lambda s: (0.1, 0, 0), -1.0)
 
 
-# --------------------------------------------------------------------------- SPEC section 4 check
+# --------------------------------------------------------------------------- blend time, section 7.1.3
 
 
 def _conservative_positive_closed_loop() -> signal.StateSpace:
@@ -211,8 +214,13 @@ def _conservative_positive_closed_loop() -> signal.StateSpace:
     return signal.StateSpace(a, b, out, np.zeros((2, 2)))
 
 
-@pytest.mark.parametrize(("blend", "rms_mm_s", "max_mm_s"), [(0.5, 25.7, 64.6), (0.8, 16.1, 37.8), (1.0, 11.8, 24.3)])
-def test_spec_linear_closed_loop_timing(blend, rms_mm_s, max_mm_s):
+@pytest.mark.parametrize(("blend", "rms_mm_s", "max_mm_s", "window_rms_mm_s"),
+                         [(0.5, 25.88, 69.76, 26.35), (0.8, 16.15, 37.56, 15.29), (1.0, 11.85, 24.26, 10.95)])
+def test_blend_time_linear_closed_loop_error(blend, rms_mm_s, max_mm_s, window_rms_mm_s):
+    """Why the default blend is 0.8 s (docs/model.md): on the linear loop the velocity error is the
+    type-1 ramp error, set by the blend's peak acceleration. The thesis' nonlinear simulation of
+    this controller reports 15.44 / 38 mm/s rms / max (section 7.1.3); 0.8 s gives 16.15 / 37.56,
+    0.5 s and 1.0 s miss by far. Figures measured here (scipy lsim); bound 1 %."""
     q = tr.quintic(1, blend_time_s=blend)
     _, y, _ = signal.lsim(_conservative_positive_closed_loop(), np.c_[q.position_m - 0.1, q.velocity_m_s], q.time_s)
     err = q.velocity_m_s - y[:, 0]
@@ -222,8 +230,8 @@ def test_spec_linear_closed_loop_timing(blend, rms_mm_s, max_mm_s):
     stroke = (q.time_s >= t0) & (q.time_s <= t1)
     rms = np.sqrt(np.mean(err[stroke] ** 2)) * 1e3
     peak = np.abs(err[stroke]).max() * 1e3
-    assert rms == pytest.approx(rms_mm_s, rel=0.10)
-    assert peak == pytest.approx(max_mm_s, rel=0.10)
-    # the evaluation window (stroke + 1 s dwell) gives nearly the same figures
+    assert rms == pytest.approx(rms_mm_s, rel=0.01)
+    assert peak == pytest.approx(max_mm_s, rel=0.01)
+    # the evaluation window (stroke + 1 s dwell), over which the env's metrics are taken
     s, e = q.evaluation_window
-    assert np.sqrt(np.mean(err[s:e] ** 2)) * 1e3 == pytest.approx(rms_mm_s, rel=0.15)
+    assert np.sqrt(np.mean(err[s:e] ** 2)) * 1e3 == pytest.approx(window_rms_mm_s, rel=0.01)

@@ -5,38 +5,51 @@ The thesis ("Development of Control Strategies for the SvDP Concept") shows the
 pump efficiency maps, the PDV flow map, the spring check valve curve and the
 equivalent mass only as figures (2.3-2.6, 2.9), and gives the gravity load as a
 7th-order polynomial that is unusable beyond ~150 mm (eq. 2.21).  This script
-rebuilds every table from documented fits that meet the numerical anchors the
-thesis does print (sections 2.2, 3.2, 5.2, appendix C.1; collected in the
-project's data brief, section 2).  Every table is one function below; its
-docstring lists the anchors it meets.
+rebuilds every table from documented fits that meet the numbers the thesis
+does print (sections 2.2, 3.2, 5.2, 10.3, table 5.1, appendix C.1); how each
+anchor is derived from the thesis is set out in docs/model.md.  Every table is
+one function below; its docstring lists the anchors it meets.
+
+The physical constants (areas, displacements, stroke, volumes, fluid, friction,
+servo speed limit, spring cracking pressure) come from
+``svdp_gym.parameters.SvdpParameters``; only the fit choices and the thesis'
+printed anchors are written here.
 
 Run ``python tools/build_tables.py`` from the repository root.  The output is
-deterministic (no randomness, fixed formatting).  All quantities are SI inside;
-the fit constants are written in the units they were fitted in (bar, rpm,
-l/min) and converted explicitly.
-
-Only numpy and scipy are used.
+deterministic (no randomness, fixed formatting).  Besides writing the tables it
+prints the fitted constants and the cross-checks of docs/model.md (equivalent
+mass at 650 mm from the linear models, gravity load from the force balances,
+natural frequencies over table 5.1).  All quantities are SI inside; the fit
+constants are written in the units they were fitted in (bar, rpm, l/min) and
+converted explicitly.
 """
 from __future__ import annotations
 
+import math
+import sys
 from pathlib import Path
 
 import numpy as np
 from scipy.optimize import brentq, fsolve, least_squares
 
-DATA_DIR = Path(__file__).resolve().parents[1] / "svdp_gym" / "data"
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:  # run as a script from a checkout without installing
+    sys.path.insert(0, str(ROOT))
 
-BAR = 1.0e5                      # Pa
-RPM = 2.0 * np.pi / 60.0         # rad/s per rpm
+from svdp_gym import components  # noqa: E402
+from svdp_gym.parameters import BAR_TO_PA, RPM_TO_RAD_S, SvdpParameters  # noqa: E402
+
+DATA_DIR = ROOT / "svdp_gym" / "data"
+
+BAR = BAR_TO_PA                  # Pa
+RPM = RPM_TO_RAD_S               # rad/s per rpm
 LPM = 1.0e-3 / 60.0              # m^3/s per l/min
 
-# Parameters (appendix A / data brief section 1)
-D_P_REV = 28.0e-6                # m^3/rev, piston-side pump
-D_R_REV = 14.7e-6                # m^3/rev, rod-side pump
-A_P, A_R, ALPHA = 6.2e-3, 3.1e-3, 0.5
-L_C = 0.863                      # stroke, m
-V_LINE = 1.11e-3                 # m^3
-BETA_F, EPS_A0, C_AD, P_ATM = 5000e5, 0.005, 1.4, 1e5
+P = SvdpParameters()             # appendix A, table A.1, with the errata of docs/model.md
+D_P_REV = P.displacement_piston_m3_rev
+D_R_REV = P.displacement_rod_m3_rev
+A_P, A_R, ALPHA = P.piston_area_m2, P.rod_area_m2, P.area_ratio
+L_C = P.stroke_m
 
 # ---------------------------------------------------------------------------
 # Pump volumetric efficiencies (figures 2.5, 2.6)
@@ -51,7 +64,8 @@ ROD_ANCHORS = np.array([
 ])
 PUMP_N_MIN_RPM = 250.0           # lowest speed with data; held constant below
 
-PUMP_SPEED_GRID_RPM = np.arange(0.0, 3000.0 + 1e-9, 125.0)     # 25 points
+PUMP_SPEED_MAX_RPM = round(P.servo_speed_limit_rad_s / RPM, 6)  # the servo limit, 3000 rpm
+PUMP_SPEED_GRID_RPM = np.arange(0.0, PUMP_SPEED_MAX_RPM + 1e-9, 125.0)     # 25 points
 PUMP_DP_GRID_BAR = np.arange(0.0, 250.0 + 1e-9, 5.0)           # 51 points
 
 
@@ -65,10 +79,11 @@ def pump_loss(dp_bar, n_rpm, a, n_s, c_inf, n_0):
     k = a * D_rev/60 / 1e5 [m^3/(s Pa)]; the (n_s/n)^2 factor is the extra
     leakage of gear pumps at low speed.  The second term is a pressure-independent
     loss that grows with speed (incomplete filling of the tooth gaps), so eta < 1
-    even at dp = 0. It must not depend on dp: the thesis' G_s+ damping term equals
-    B_v+/M_eq exactly (SPEC section 1), so the maps' pressure slope near the +2500 rpm
-    operating point (rod pump at dp ~ 0) is only the laminar term; an earlier
-    version that faded this term in over 5 bar added 15 % to the G_s+ damping.
+    even at dp = 0. It must not depend on dp: the damping term 11.4 of the thesis'
+    G_s+ (eq. 5.26) equals B_v+/M_eq(650 mm) exactly (docs/model.md), so the maps'
+    pressure slope near the +2500 rpm operating point (rod pump at dp ~ 0) is only the
+    laminar term; an earlier version that faded this term in over 5 bar added 15 % to
+    the G_s+ damping.
     """
     dp_bar = np.asarray(dp_bar, float)
     n_rpm = np.asarray(n_rpm, float)
@@ -194,7 +209,7 @@ def table_pdv():
 # ---------------------------------------------------------------------------
 # Spring-loaded check valve (figure 2.4, curve 2)
 # ---------------------------------------------------------------------------
-CV_CRACK_BAR = 2.5
+CV_CRACK_BAR = P.spring_check_valve_crack_pa / BAR   # p_spring, table A.1: 2.5 bar
 CV_DP_AT_QMAX_BAR = 4.5       # chosen: 2.5 bar at 0 flow -> 4.5 bar at 450 l/min
 CV_Q_MAX_LPM = 450.0
 CV_DP_GRID_BAR = np.arange(0.0, 6.0 + 1e-9, 0.05)     # 121 points
@@ -220,17 +235,15 @@ def table_spring_cv():
 # ---------------------------------------------------------------------------
 # Equivalent mass (figure 2.9)
 # ---------------------------------------------------------------------------
-POS_GRID_M = np.linspace(0.0, L_C, 864)         # every 1 mm
+POS_GRID_M = np.linspace(0.0, L_C, int(round(L_C / 1e-3)) + 1)   # every 1 mm, 864 points
 MEQ_L2_M = 0.12                                 # chosen decay length at the rod end
 MEQ_TARGET_375 = 312.0                          # kg, gives w_n = 150 rad/s at 375 mm, -2500 rpm
 
 
-def bulk_modulus(p_pa):
-    """Eq. 2.17-2.19, evaluated at the pressure as listed (gauge, no +1 bar)."""
-    p = np.asarray(p_pa, float)
-    eps = 1.0 / (((1.0 - EPS_A0) / EPS_A0) * (P_ATM / p) ** (-1.0 / C_AD) + 1.0)
-    beta_a = C_AD * p
-    return 1.0 / (1.0 / BETA_F + eps * (1.0 / beta_a - 1.0 / BETA_F))
+def bulk_modulus(p_pa: float) -> float:
+    """Eq. 2.17-2.19 at the gauge pressure as listed (the plant's own kernel and parameters)."""
+    return components.bulk_modulus(float(p_pa), P.oil_bulk_modulus_pa, P.air_content_atm, P.adiabatic_constant,
+                                   P.atmospheric_pressure_pa, P.bulk_modulus_pressure_floor_pa)
 
 
 # table 5.1 operating points: (label, x m, p_p bar, p_r bar)
@@ -243,8 +256,8 @@ TABLE_5_1 = [
 
 def hydraulic_stiffness(x, p_p_bar, p_r_bar):
     """Phi * A_p^2 [N/m] with Phi = beta_p/V_p + alpha^2 beta_r/V_r."""
-    v_p = A_P * x + V_LINE
-    v_r = A_R * (L_C - x) + V_LINE
+    v_p = A_P * x + P.line_volume_piston_m3
+    v_r = A_R * (L_C - x) + P.line_volume_rod_m3
     phi = bulk_modulus(p_p_bar * BAR) / v_p + ALPHA ** 2 * bulk_modulus(p_r_bar * BAR) / v_r
     return phi * A_P ** 2
 
@@ -281,7 +294,7 @@ def table_equivalent_mass():
     Anchors met: 802 kg and -7.15e3 kg/m at 50 mm; 869 kg at 650 mm;
     U-shaped, minimum ~296 kg near 300 mm, steep rise to both ends
     (1305 kg at 0, 3950 kg at 863 mm); natural frequencies over table 5.1
-    span 48-150 rad/s, highest at 375 mm (-2500 rpm), lowest at 650 mm.
+    span 50-150 rad/s, highest at 375 mm (-2500 rpm), lowest at 650 mm.
     Smooth (sum of exponentials), positive everywhere.
     """
     z = fit_meq()
@@ -289,10 +302,36 @@ def table_equivalent_mass():
 
 
 # ---------------------------------------------------------------------------
-# Gravity load (derived anchors, data brief section 2)
+# Gravity load (anchors from the thesis' force balances, docs/model.md)
 # ---------------------------------------------------------------------------
+# Rounded to 10 N from gravity_anchor_derivation(): eq. 2.21's constant term and the
+# 6.4 kN load of section 3.2 at 0, table 5.1's force balances at 100 / 375 / 650 mm, the
+# -200 N of section 10.3 at 750 mm.
 FG_ANCHORS = np.array([(0.0, 3.72e3), (0.100, 2.40e3), (0.375, 1.19e3), (0.650, -0.16e3), (0.750, -0.65e3)])
 FG_LAMBDA_M = 0.08     # decay length of the exponential term
+TABLE_5_1_SPEED_M_S = 0.1875    # velocity of table 5.1's +-2500 rpm rows
+
+
+def gravity_anchor_derivation():
+    """F_g at the anchor positions from the steady force balance eq. (3.20),
+    F_g = A_p (p_p - alpha p_r) - B_v v - F_c sign(v), with the thesis' own numbers.
+
+    Returns {position m: [(source, F_g N), ...]}; both velocity signs of table 5.1 are
+    listed separately, since their agreement is the check that the reading is right.
+    """
+    def balance(p_p_bar, p_r_bar, v):
+        viscous = P.viscous_friction_positive_n_s_m if v > 0 else P.viscous_friction_negative_n_s_m
+        return A_P * (p_p_bar - ALPHA * p_r_bar) * BAR - viscous * v - math.copysign(P.coulomb_friction_n, v)
+
+    rows = {label: {x: (p_p, p_r) for lab, x, p_p, p_r in TABLE_5_1 if lab == label} for label in ("-2500 rpm", "+2500 rpm")}
+    out = {0.0: [("eq. 2.21 constant term", 3.72e3),
+                 ("sec. 3.2: 6.4 kN at +225 mm/s", 6.4e3 - P.viscous_friction_positive_n_s_m * 0.225
+                  - P.coulomb_friction_n)]}
+    for x in (0.100, 0.375, 0.650):
+        out[x] = [(f"table 5.1, {label}", balance(*rows[label][x], sign * TABLE_5_1_SPEED_M_S))
+                  for label, sign in (("-2500 rpm", -1.0), ("+2500 rpm", 1.0))]
+    out[0.750] = [("sec. 10.3: F_g + F_c = -200 N", -200.0 - P.coulomb_friction_n)]
+    return out
 
 
 def fg_basis(x):
@@ -343,23 +382,61 @@ def write_1d(name, comments, header, grid, values, fmt_grid="%.10g", fmt_val="%.
     (DATA_DIR / name).write_text("\n".join(lines) + "\n")
 
 
-def consistency_report(params, pdv, meq_z):
-    """Print the derived cross-checks that are not fitted anchors."""
+G_S_PLUS_DENOMINATOR = (11.4, 2569.0)   # s^2 + 11.4 s + 2569, eq. (5.26)
+G_S_MINUS_WN_RAD_S = 84.2                # G_s- of eq. (5.27), sections 7.2.1, 7.3.1
+
+
+def meq_650_derivation():
+    """M_eq(650 mm) three ways from the linear models of section 5.5 (docs/model.md).
+
+    w_n^2 = Phi A_p^2 / M_eq with Phi = beta_p/V_p + alpha^2 beta_r/V_r at the operating
+    pressures of G_s+ (4.7 / 2.5 bar) and G_s- (25 / 63.9 bar), and the damping term of
+    G_s+, which is B_v+/M_eq. Each is given with the bulk modulus at the gauge pressure as
+    listed and, for contrast, at 1 bar more.
+    """
+    damping, wn2_plus = G_S_PLUS_DENOMINATOR
+    out = [("G_s+ damping term: B_v+ / 11.4", P.viscous_friction_positive_n_s_m / damping, None)]
+    for name, (p_p, p_r), wn2 in (("G_s+ w_n^2 = 2569", (4.7, 2.5), wn2_plus),
+                                  ("G_s- w_n = 84.2 rad/s", (25.0, 63.9), G_S_MINUS_WN_RAD_S ** 2)):
+        out.append((name, hydraulic_stiffness(0.65, p_p, p_r) / wn2,
+                    hydraulic_stiffness(0.65, p_p + 1.0, p_r + 1.0) / wn2))
+    return out
+
+
+def flow_imbalance_m3_s(eta_piston, eta_rod, speed_rpm, p_p_bar, p_r_bar):
+    """Valve flow Q_pV that holds p_p at steady state at a negative speed (eq. 2.5, 2.6 with
+    dp/dt = 0): |omega| (D_r eta_rv / alpha - D_p eta_pv) - C_pLeak p_p - C_rLeak p_r / alpha."""
+    omega = abs(speed_rpm) * RPM
+    d_p, d_r = D_P_REV / (2 * np.pi), D_R_REV / (2 * np.pi)
+    return (omega * (d_r * eta_rod / ALPHA - d_p * eta_piston) - P.leakage_piston_m3_s_pa * p_p_bar * BAR
+            - P.leakage_rod_m3_s_pa * p_r_bar * BAR / ALPHA)
+
+
+def consistency_report(params, meq_z):
+    """The derived anchors and the cross-checks that are not fitted (docs/model.md)."""
     pp, pr = params["piston"], params["rod"]
-    e_r = float(pump_eta(61.4, 2500, pr))
     out = []
+    for name, gauge, plus_1_bar in meq_650_derivation():
+        extra = "" if plus_1_bar is None else f" (with +1 bar in eq. 2.19: {plus_1_bar:.1f} kg)"
+        out.append(f"M_eq(650 mm) from {name}: {gauge:.1f} kg{extra}; table {meq_model(meq_z, 0.65):.1f} kg")
+    _, fg = table_gravity_force()
+    for x, sources in gravity_anchor_derivation().items():
+        found = "; ".join(f"{name} {f / 1e3:.3f} kN" for name, f in sources)
+        out.append(f"F_g({x * 1e3:.0f} mm): {found}; table {np.interp(x, POS_GRID_M, fg) / 1e3:.3f} kN")
+    # table 5.1 at -2500 rpm, 650 mm: the rod pump sees p_r minus its suction side at p_spring
+    p_r, dp_rod = 63.9, 63.9 - CV_CRACK_BAR
+    e_r = float(pump_eta(dp_rod, 2500, pr))
     for dp in (22.5, 25.0):
         e_p = float(pump_eta(dp, 2500, pp))
-        q = 1.225e-3 * e_r - 1.1667e-3 * e_p - 8.69e-6
+        q = flow_imbalance_m3_s(e_p, e_r, 2500, 25.0, p_r)
         out.append(f"Q_pV(-2500 rpm, 650 mm), eta_pv at {dp} bar: {q:.3e} m^3/s = {q / LPM:.2f} l/min "
                    f"(eta_rv={e_r:.4f}, eta_pv={e_p:.4f}; thesis 2.12 l/min)")
     # section 3.2 example, -250 rpm, 750 mm, p_p = 25 bar, p_r from force balance
     x = 0.75
-    _, fg = table_gravity_force()
     f_g = float(np.interp(x, POS_GRID_M, fg))
     v = -250 * RPM * (D_P_REV / (2 * np.pi)) / A_P
-    f = f_g + 19.8e3 * v - 450.0
-    p_r = 2.0 * (25.0 - f / A_P / BAR)
+    f = f_g + P.viscous_friction_negative_n_s_m * v - P.coulomb_friction_n
+    p_r = (25.0 - f / A_P / BAR) / ALPHA
     e_p = float(pump_eta(25.0, 250, pp))
     e_r2 = float(pump_eta(p_r, 250, pr))
     g = D_P_REV / (2 * np.pi) * e_p - D_R_REV / (2 * np.pi) / ALPHA * e_r2
@@ -382,8 +459,8 @@ def main():
         p = params[key]
         write_2d(name, [
             f"Volumetric efficiency of the {pump} gear pump, reconstruction of thesis figure "
-            f"{'2.5' if key == 'piston' else '2.6'} (built by tools/build_tables.py, see data/README.md).",
-            "rows: |shaft speed| in rad/s (0..3000 rpm every 125 rpm); columns: |pressure difference "
+            f"{'2.5' if key == 'piston' else '2.6'} (built by tools/build_tables.py, see svdp_gym/data/README.md and docs/model.md).",
+            f"rows: |shaft speed| in rad/s (0..{PUMP_SPEED_MAX_RPM:g} rpm every 125 rpm); columns: |pressure difference "
             "across the pump| in Pa (0..250 bar every 5 bar); values: eta, dimensionless 0..1.",
             f"eta = 1 - a*dp/n*(1+(n_s/n)^2) - c_inf*(1-exp(-n/n_0)) "
             f"[dp bar, n rpm], a={p['a']:.6g}, n_s={p['n_s']:.6g}, c_inf={p['c_inf']:.6g}, "
@@ -393,7 +470,7 @@ def main():
     (q35, g, m), q = table_pdv()
     write_2d("pdv_flow.csv", [
         "Static flow of the 2/2 proportional directional valve, direction 2->1, reconstruction of thesis "
-        "figures 2.3 and 5.8 (built by tools/build_tables.py, see data/README.md).",
+        "figures 2.3 and 5.8 (built by tools/build_tables.py, see svdp_gym/data/README.md and docs/model.md).",
         "rows: spool position 0..1 (every 0.025); columns: pressure drop in Pa (0..250 bar every 5 bar); "
         "values: flow in m^3/s.",
         f"Q = Q_x(x)*sqrt(tanh(dp/{PDV_DP_C_BAR:g} bar)); Q_x = {q35:.6g}*(x/0.35)^{m:.6g} l/min below 35 %, "
@@ -403,7 +480,7 @@ def main():
     q_cv = table_spring_cv()
     write_1d("cv_spring_flow.csv", [
         "Static flow of the spring-loaded check valve S 30 A2.0 vs pressure drop, reconstruction of thesis "
-        "figure 2.4 curve (2) (built by tools/build_tables.py, see data/README.md).",
+        "figure 2.4 curve (2) (built by tools/build_tables.py, see svdp_gym/data/README.md and docs/model.md).",
         "columns: pressure drop in Pa (0..6 bar every 0.05 bar), flow in m^3/s.",
         "dp(Q) = 2.5 bar + 1 bar*u + 1 bar*u^2 with u = Q/(450 l/min): cracks at 2.5 bar, 450 l/min at 4.5 bar.",
     ], "dp_pa,flow_m3_s", CV_DP_GRID_BAR * BAR, q_cv, fmt_val="%.6g")
@@ -412,16 +489,17 @@ def main():
     m0, a, l1, b = meq_z
     write_1d("equivalent_mass.csv", [
         "Equivalent mass of the backhoe link 4 acting on the piston, reconstruction of thesis figure 2.9 "
-        "(built by tools/build_tables.py, see data/README.md).",
-        "columns: piston position in m (0..0.863 every 1 mm), equivalent mass in kg.",
-        f"M = {m0:.6g} + {a:.6g}*exp(-x/{l1:.6g}) + {b:.6g}*exp(-(0.863-x)/{MEQ_L2_M:g}) kg [x in m].",
+        "(built by tools/build_tables.py, see svdp_gym/data/README.md and docs/model.md).",
+        f"columns: piston position in m (0..{L_C:g} every 1 mm), equivalent mass in kg.",
+        f"M = {m0:.6g} + {a:.6g}*exp(-x/{l1:.6g}) + {b:.6g}*exp(-({L_C:g}-x)/{MEQ_L2_M:g}) kg [x in m].",
     ], "x_m,M_eq_kg", POS_GRID_M, meq, fmt_val="%.4f")
 
     fg_c, fg = table_gravity_force()
     write_1d("gravity_force.csv", [
         "Gravity load on the piston, F_g(x_p) in eq. 2.1 (F_ext, positive = pushing against positive motion); "
-        "smooth fit through the derived anchors of the data brief (not eq. 2.21).",
-        "columns: piston position in m (0..0.863 every 1 mm), force in N.",
+        "smooth fit through anchors from the thesis' force balances (table 5.1, sections 3.2 and 10.3; "
+        "not eq. 2.21) (built by tools/build_tables.py, see svdp_gym/data/README.md and docs/model.md).",
+        f"columns: piston position in m (0..{L_C:g} every 1 mm), force in N.",
         "F = " + " + ".join(f"{c:.8g}*{t}" for c, t in zip(fg_c, ["1", "x", "x^2", "x^3", "exp(-x/0.08)"]))
         + " N [x in m].",
     ], "x_m,F_g_n", POS_GRID_M, fg, fmt_val="%.3f")
@@ -434,7 +512,7 @@ def main():
     print(f"PDV: Q35={q35:.6g} l/min, gain={g:.6g} l/min per unit, exponent m={m:.6g}")
     print("M_eq: M0=%.6g A=%.6g L1=%.6g B=%.6g (L2=%g)" % (m0, a, l1, b, MEQ_L2_M))
     print("F_g coefficients:", np.array2string(fg_c, precision=8))
-    for line in consistency_report(params, None, meq_z):
+    for line in consistency_report(params, meq_z):
         print("  " + line)
     for f in sorted(DATA_DIR.glob("*.csv")):
         print(f"wrote {f.relative_to(DATA_DIR.parents[1])} ({f.stat().st_size} bytes)")
