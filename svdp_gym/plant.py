@@ -21,239 +21,25 @@ Jacobian at its start cannot see) is first retried with a fresh Jacobian, then h
 """
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
 
-from svdp_gym import components as c
+from svdp_gym.model import (
+    A_BP, A_BPP, A_BR, A_BRP, A_EP, A_ER, A_FF, A_FG, A_FS, A_MEQ, A_QP1, A_QP1S, A_QP2, A_QP3, A_QP4,
+    A_QP4S, A_QPL, A_QPP, A_QPV, A_QR1, A_QR1S, A_QR2, A_QR3, A_QR4, A_QR4S, A_QRL, A_QRP, A_QRV,
+    ALGEBRAIC_NAMES, N_ALGEBRAIC, N_INPUTS, N_STATES, POWER_NAMES, STATE_NAMES, STATE_SCALE, X_POS, X_PP,
+    X_PPP, X_PR, X_PRP, X_QP1, X_QP4, X_QR1, X_QR4, X_SPP, X_SPR, X_VEL, X_W, X_WD, PlantModel,
+    algebraic_into, as_model, compile_model, derivative_into, power_into, rhs_into,
+)
 from svdp_gym.parameters import SvdpParameters
-from svdp_gym.tables import LookupTables, load_tables
-
-STATE_NAMES: tuple[str, ...] = (
-    "piston_position_m",
-    "piston_velocity_m_s",
-    "p_piston_pa",
-    "p_rod_pa",
-    "p_piston_pump_pa",
-    "p_rod_pump_pa",
-    "servo_speed_rad_s",
-    "servo_acceleration_rad_s2",
-    "spool_piston",
-    "spool_rod",
-    "relief_flow_piston_m3_s",
-    "relief_flow_rod_m3_s",
-    "spring_check_flow_piston_m3_s",
-    "spring_check_flow_rod_m3_s",
-)
-(X_POS, X_VEL, X_PP, X_PR, X_PPP, X_PRP, X_W, X_WD, X_SPP, X_SPR, X_QP1, X_QR1, X_QP4, X_QR4) = range(14)
-N_STATES = len(STATE_NAMES)
-
-ALGEBRAIC_NAMES: tuple[str, ...] = (
-    "pump_flow_piston_m3_s",        # Q_pP, into the piston chamber for omega > 0
-    "pump_flow_rod_m3_s",           # Q_rP, out of the rod chamber for omega > 0
-    "valve_flow_piston_m3_s",       # Q_pV, chamber to tank
-    "valve_flow_rod_m3_s",          # Q_rV
-    "relief_flow_piston_m3_s",      # Q_p1 (state)
-    "relief_flow_rod_m3_s",         # Q_r1 (state)
-    "check_flow_piston_m3_s",       # Q_p2, pump volume to chamber
-    "check_flow_rod_m3_s",          # Q_r2
-    "suction_flow_piston_m3_s",     # Q_p3, tank to pump volume
-    "suction_flow_rod_m3_s",        # Q_r3
-    "spring_check_flow_piston_m3_s",  # Q_p4 (state), pump volume to tank
-    "spring_check_flow_rod_m3_s",     # Q_r4 (state)
-    "leakage_flow_piston_m3_s",     # Q_pL
-    "leakage_flow_rod_m3_s",        # Q_rL
-    "spring_check_static_piston_m3_s",
-    "spring_check_static_rod_m3_s",
-    "relief_static_piston_m3_s",
-    "relief_static_rod_m3_s",
-    "bulk_modulus_piston_pa",
-    "bulk_modulus_rod_pa",
-    "bulk_modulus_piston_pump_pa",
-    "bulk_modulus_rod_pump_pa",
-    "equivalent_mass_kg",
-    "gravity_force_n",
-    "friction_force_n",
-    "end_stop_force_n",
-    "efficiency_piston_pump",
-    "efficiency_rod_pump",
-)
-(A_QPP, A_QRP, A_QPV, A_QRV, A_QP1, A_QR1, A_QP2, A_QR2, A_QP3, A_QR3, A_QP4, A_QR4, A_QPL, A_QRL,
- A_QP4S, A_QR4S, A_QP1S, A_QR1S, A_BP, A_BR, A_BPP, A_BRP, A_MEQ, A_FG, A_FF, A_FS, A_EP, A_ER) = range(28)
-N_ALGEBRAIC = len(ALGEBRAIC_NAMES)
-N_INPUTS = 3
-
-VECTOR_NAMES: tuple[str, ...] = (
-    "piston_area", "rod_area", "stroke", "viscous_pos", "viscous_neg", "coulomb", "coulomb_scale",
-    "mass_scale", "stop_stiffness", "stop_damping", "leak_p", "leak_r", "line_vol_p", "line_vol_r",
-    "pump_vol_p", "pump_vol_r", "disp_p", "disp_r", "eff_off_p", "eff_off_r", "servo_wn", "servo_zeta",
-    "prv_gain", "prv_tau", "prv_crack_p", "prv_crack_r", "pdv_tau", "cv_gain", "cv_transition",
-    "spring_crack", "spring_tau", "beta_oil", "air_atm", "c_ad", "p_atm", "beta_floor", "p_tank",
-    "speed_start", "speed_step", "pump_dp_start", "pump_dp_step", "spool_start", "spool_step",
-    "pdv_dp_start", "pdv_dp_step", "cv_dp_start", "cv_dp_step", "pos_start", "pos_step",
-)
-(P_AP, P_AR, P_L, P_BVP, P_BVN, P_FC, P_FCS, P_MS, P_KS, P_DS, P_CLP, P_CLR, P_VLP, P_VLR, P_VPP, P_VPR,
- P_DP, P_DR, P_EOP, P_EOR, P_WN, P_ZETA, P_KPRV, P_TPRV, P_CRP, P_CRR, P_TPDV, P_KCV, P_CVT, P_SPC,
- P_TCV, P_BF, P_EA0, P_CAD, P_PATM, P_BFL, P_PT, P_SW0, P_SWD, P_PD0, P_PDD, P_SP0, P_SPD, P_VD0,
- P_VDD, P_CD0, P_CDD, P_X0, P_XD) = range(49)
-
-SPRING_TABLE_CRACK_PA = 2.5e5
-"""Cracking pressure the spring check-valve table was built for (svdp_gym/data/README.md)."""
+from svdp_gym.tables import LookupTables
 
 CONTROL_PERIOD_S = 1e-3
 
-
-def _uniform(grid: np.ndarray, name: str) -> tuple[float, float]:
-    steps = np.diff(grid)
-    if grid.ndim != 1 or grid.size < 2 or not np.allclose(steps, steps[0], rtol=1e-9, atol=0.0):
-        raise ValueError(f"table grid {name} must be uniform and increasing")
-    return float(grid[0]), float(steps[0])
-
-
-@dataclass(frozen=True, eq=False)
-class PlantModel:
-    """Parameters and tables packed for the numba kernels (build with :func:`compile_model`)."""
-
-    params: SvdpParameters
-    tables: LookupTables
-    vector: np.ndarray
-    arrays: tuple
-
-
-@functools.lru_cache(maxsize=64)
-def _compile_cached(params: SvdpParameters) -> PlantModel:
-    return _compile(params, load_tables())
-
-
-def compile_model(params: SvdpParameters = SvdpParameters(), tables: LookupTables | None = None) -> PlantModel:
-    """Pack ``params`` and ``tables`` into the arrays the numba kernels read (cached)."""
-    if not isinstance(params, SvdpParameters):
-        raise TypeError(f"params must be SvdpParameters, got {type(params).__name__}")
-    if tables is None:
-        return _compile_cached(params)
-    return _compile(params, tables)
-
-
-def _compile(p: SvdpParameters, t: LookupTables) -> PlantModel:
-    two_pi = 2.0 * math.pi
-    values = {
-        "piston_area": p.piston_area_m2, "rod_area": p.rod_area_m2, "stroke": p.stroke_m,
-        "viscous_pos": p.viscous_friction_positive_n_s_m, "viscous_neg": p.viscous_friction_negative_n_s_m,
-        "coulomb": p.coulomb_friction_n, "coulomb_scale": p.coulomb_velocity_scale_m_s,
-        "mass_scale": p.equivalent_mass_scale, "stop_stiffness": p.end_stop_stiffness_n_m,
-        "stop_damping": p.end_stop_damping_n_s_m, "leak_p": p.leakage_piston_m3_s_pa,
-        "leak_r": p.leakage_rod_m3_s_pa, "line_vol_p": p.line_volume_piston_m3,
-        "line_vol_r": p.line_volume_rod_m3, "pump_vol_p": p.pump_volume_piston_m3,
-        "pump_vol_r": p.pump_volume_rod_m3, "disp_p": p.displacement_piston_m3_rev / two_pi,
-        "disp_r": p.displacement_rod_m3_rev / two_pi, "eff_off_p": p.efficiency_offset_piston,
-        "eff_off_r": p.efficiency_offset_rod, "servo_wn": p.servo_natural_frequency_rad_s,
-        "servo_zeta": p.servo_damping, "prv_gain": p.prv_flow_gain_m3_s_pa, "prv_tau": p.prv_time_constant_s,
-        "prv_crack_p": p.prv_crack_piston_pa, "prv_crack_r": p.prv_crack_rod_pa,
-        "pdv_tau": p.pdv_time_constant_s, "cv_gain": p.check_valve_gain,
-        "cv_transition": p.check_valve_transition_pa, "spring_crack": p.spring_check_valve_crack_pa,
-        "spring_tau": p.spring_check_valve_time_constant_s, "beta_oil": p.oil_bulk_modulus_pa,
-        "air_atm": p.air_content_atm, "c_ad": p.adiabatic_constant, "p_atm": p.atmospheric_pressure_pa,
-        "beta_floor": p.bulk_modulus_pressure_floor_pa, "p_tank": p.tank_pressure_pa,
-    }
-    for key, grid in (("speed", t.pump_speed_grid_rad_s), ("pump_dp", t.pump_dp_grid_pa),
-                      ("spool", t.pdv_spool_grid), ("pdv_dp", t.pdv_dp_grid_pa),
-                      ("cv_dp", t.cv_spring_dp_grid_pa), ("pos", t.position_grid_m)):
-        values[f"{key}_start"], values[f"{key}_step"] = _uniform(np.asarray(grid, dtype=float), key)
-    vector = np.array([values[name] for name in VECTOR_NAMES], dtype=np.float64)
-    arrays = tuple(np.ascontiguousarray(a, dtype=np.float64) for a in (
-        t.eta_piston_pump, t.eta_rod_pump, t.pdv_flow_m3_s, t.cv_spring_flow_m3_s,
-        t.equivalent_mass_kg, t.gravity_force_n))
-    return PlantModel(params=p, tables=t, vector=vector, arrays=arrays)
-
-
-@njit(cache=True)
-def algebraic_into(x, u, pv, tabs, alg):
-    """Every flow, bulk modulus and force of the circuit at state ``x`` (written into ``alg``)."""
-    eta_p_tab, eta_r_tab, pdv_tab, cv_tab, meq_tab, fg_tab = tabs
-    position = x[X_POS]
-    velocity = x[X_VEL]
-    p_p = x[X_PP]
-    p_r = x[X_PR]
-    p_pp = x[X_PPP]
-    p_rp = x[X_PRP]
-    speed = x[X_W]
-    p_tank = pv[P_PT]
-
-    q_pp, eta_p = c.pump_flow(pv[P_DP], speed, p_p - p_pp, eta_p_tab, pv[P_SW0], pv[P_SWD],
-                              pv[P_PD0], pv[P_PDD], pv[P_EOP])
-    q_rp, eta_r = c.pump_flow(pv[P_DR], speed, p_r - p_rp, eta_r_tab, pv[P_SW0], pv[P_SWD],
-                              pv[P_PD0], pv[P_PDD], pv[P_EOR])
-    alg[A_QPP] = q_pp
-    alg[A_QRP] = q_rp
-    alg[A_EP] = eta_p
-    alg[A_ER] = eta_r
-    alg[A_QPV] = c.proportional_valve_flow(x[X_SPP], p_p - p_tank, pdv_tab, pv[P_SP0], pv[P_SPD],
-                                           pv[P_VD0], pv[P_VDD])
-    alg[A_QRV] = c.proportional_valve_flow(x[X_SPR], p_r - p_tank, pdv_tab, pv[P_SP0], pv[P_SPD],
-                                           pv[P_VD0], pv[P_VDD])
-    alg[A_QP1] = x[X_QP1]
-    alg[A_QR1] = x[X_QR1]
-    alg[A_QP2] = c.check_valve_flow(p_pp - p_p, pv[P_KCV], pv[P_CVT])
-    alg[A_QR2] = c.check_valve_flow(p_rp - p_r, pv[P_KCV], pv[P_CVT])
-    alg[A_QP3] = c.check_valve_flow(p_tank - p_pp, pv[P_KCV], pv[P_CVT])
-    alg[A_QR3] = c.check_valve_flow(p_tank - p_rp, pv[P_KCV], pv[P_CVT])
-    alg[A_QP4] = x[X_QP4]
-    alg[A_QR4] = x[X_QR4]
-    alg[A_QPL] = pv[P_CLP] * p_p  # eq. (2.4)
-    alg[A_QRL] = pv[P_CLR] * p_r
-    alg[A_QP4S] = c.spring_check_valve_static_flow(p_pp - p_tank, pv[P_SPC], SPRING_TABLE_CRACK_PA,
-                                                   cv_tab, pv[P_CD0], pv[P_CDD])
-    alg[A_QR4S] = c.spring_check_valve_static_flow(p_rp - p_tank, pv[P_SPC], SPRING_TABLE_CRACK_PA,
-                                                   cv_tab, pv[P_CD0], pv[P_CDD])
-    alg[A_QP1S] = c.relief_valve_static_flow(p_p, pv[P_CRP], p_tank, pv[P_KPRV])
-    alg[A_QR1S] = c.relief_valve_static_flow(p_r, pv[P_CRR], p_tank, pv[P_KPRV])
-    alg[A_BP] = c.bulk_modulus(p_p, pv[P_BF], pv[P_EA0], pv[P_CAD], pv[P_PATM], pv[P_BFL])
-    alg[A_BR] = c.bulk_modulus(p_r, pv[P_BF], pv[P_EA0], pv[P_CAD], pv[P_PATM], pv[P_BFL])
-    alg[A_BPP] = c.bulk_modulus(p_pp, pv[P_BF], pv[P_EA0], pv[P_CAD], pv[P_PATM], pv[P_BFL])
-    alg[A_BRP] = c.bulk_modulus(p_rp, pv[P_BF], pv[P_EA0], pv[P_CAD], pv[P_PATM], pv[P_BFL])
-    alg[A_MEQ] = pv[P_MS] * c.interp_uniform_1d(meq_tab, pv[P_X0], pv[P_XD], position)
-    alg[A_FG] = c.interp_uniform_1d(fg_tab, pv[P_X0], pv[P_XD], position)
-    alg[A_FF] = c.friction_force(velocity, pv[P_BVP], pv[P_BVN], pv[P_FC], pv[P_FCS])
-    alg[A_FS] = c.end_stop_force(position, velocity, pv[P_L], pv[P_KS], pv[P_DS])
-
-
-@njit(cache=True)
-def derivative_into(x, u, pv, alg, dx):
-    """State derivative from the state and the algebraic variables (the balance equations)."""
-    position = min(max(x[X_POS], 0.0), pv[P_L])
-    velocity = x[X_VEL]
-    dx[X_POS] = velocity
-    dx[X_VEL] = (pv[P_AP] * x[X_PP] - pv[P_AR] * x[X_PR] - alg[A_FF] - alg[A_FG]  # eq. (2.1)
-                 + alg[A_FS]) / alg[A_MEQ]
-    volume_p = pv[P_AP] * position + pv[P_VLP]
-    volume_r = pv[P_AR] * (pv[P_L] - position) + pv[P_VLR]
-    dx[X_PP] = alg[A_BP] / volume_p * (  # eq. (2.5)
-        alg[A_QPP] + alg[A_QP2] - alg[A_QPV] - alg[A_QP1] - alg[A_QPL] - pv[P_AP] * velocity)
-    dx[X_PR] = alg[A_BR] / volume_r * (  # eq. (2.6)
-        -alg[A_QRP] + alg[A_QR2] - alg[A_QRV] - alg[A_QR1] - alg[A_QRL] + pv[P_AR] * velocity)
-    dx[X_PPP] = alg[A_BPP] / pv[P_VPP] * (alg[A_QP3] - alg[A_QPP] - alg[A_QP4] - alg[A_QP2])  # eq. (2.7)
-    dx[X_PRP] = alg[A_BRP] / pv[P_VPR] * (alg[A_QR3] + alg[A_QRP] - alg[A_QR4] - alg[A_QR2])  # eq. (2.8)
-    wn = pv[P_WN]
-    dx[X_W] = x[X_WD]
-    dx[X_WD] = wn * wn * (u[0] - x[X_W]) - 2.0 * pv[P_ZETA] * wn * x[X_WD]  # eq. (2.15)
-    dx[X_SPP] = c.first_order_lag(u[1], x[X_SPP], pv[P_TPDV])
-    dx[X_SPR] = c.first_order_lag(u[2], x[X_SPR], pv[P_TPDV])
-    dx[X_QP1] = c.first_order_lag(alg[A_QP1S], x[X_QP1], pv[P_TPRV])  # eq. (2.10)
-    dx[X_QR1] = c.first_order_lag(alg[A_QR1S], x[X_QR1], pv[P_TPRV])
-    dx[X_QP4] = c.first_order_lag(alg[A_QP4S], x[X_QP4], pv[P_TCV])  # eq. (2.14)
-    dx[X_QR4] = c.first_order_lag(alg[A_QR4S], x[X_QR4], pv[P_TCV])
-
-
-@njit(cache=True)
-def rhs_into(x, u, pv, tabs, alg, dx):
-    algebraic_into(x, u, pv, tabs, alg)
-    derivative_into(x, u, pv, alg, dx)
-
-
-_JACOBIAN_SCALE = np.array([1e-2, 1e-2, 1e5, 1e5, 1e4, 1e4, 10.0, 1e3, 1e-2, 1e-2, 1e-5, 1e-5, 1e-5, 1e-5])
+_JACOBIAN_SCALE = STATE_SCALE
 _GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
 
 
@@ -366,21 +152,6 @@ def _lu_factor_inplace(a, piv):
 
 
 ENERGY_NAMES = ("pump_hydraulic_energy_j", "valve_throttled_energy_j", "relief_throttled_energy_j")
-
-
-POWER_NAMES = ("pump_power_piston_w", "pump_power_rod_w", "valve_power_piston_w", "valve_power_rod_w",
-               "relief_power_w")
-
-
-@njit(cache=True)
-def power_into(x, alg, pv, power):
-    """Hydraulic power of each pump (into the fluid > 0) and power throttled in the valves."""
-    p_tank = pv[P_PT]
-    power[0] = alg[A_QPP] * (x[X_PP] - x[X_PPP])
-    power[1] = alg[A_QRP] * (x[X_PRP] - x[X_PR])
-    power[2] = alg[A_QPV] * (x[X_PP] - p_tank)
-    power[3] = alg[A_QRV] * (x[X_PR] - p_tank)
-    power[4] = alg[A_QP1] * (x[X_PP] - p_tank) + alg[A_QR1] * (x[X_PR] - p_tank)
 
 
 @njit(cache=True)
@@ -544,14 +315,7 @@ def simulate(x0: np.ndarray, inputs: np.ndarray, model: PlantModel | SvdpParamet
     return record
 
 
-def _model(model: PlantModel | SvdpParameters | None) -> PlantModel:
-    if model is None:
-        return compile_model()
-    if isinstance(model, SvdpParameters):
-        return compile_model(model)
-    if isinstance(model, PlantModel):
-        return model
-    raise TypeError(f"model must be PlantModel or SvdpParameters, got {type(model).__name__}")
+_model = as_model
 
 
 def rhs(t: float, x: np.ndarray, u: np.ndarray, model: PlantModel | SvdpParameters | None = None) -> np.ndarray:

@@ -8,12 +8,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
 from svdp_gym import analysis
+from svdp_gym import model as md
 from svdp_gym import plant as pl
 from svdp_gym.parameters import SvdpParameters
 
@@ -615,3 +617,49 @@ def test_pump_volume_choice_barely_matters(model):
     for index in (pl.X_PP, pl.X_PR):
         difference = rms(small[:, index] - large[:, index]) / BAR
         assert difference < 0.05, f"{pl.STATE_NAMES[index]}: {difference:.4f} bar"
+
+
+# --- 12. the model declarations ---------------------------------------------------------------
+
+DECLARATIONS = {"X": md.STATES, "A": md.ALGEBRAICS, "P": md.PARAMETERS}
+
+
+def test_index_constants_follow_the_declarations():
+    for prefix, table in DECLARATIONS.items():
+        symbols = [q.symbol for q in table]
+        names = [q.name for q in table]
+        assert len(set(symbols)) == len(symbols) and len(set(names)) == len(names), prefix
+        assert all(symbol.startswith(prefix + "_") for symbol in symbols), prefix
+        for index, q in enumerate(table):
+            assert type(getattr(md, q.symbol)) is int and getattr(md, q.symbol) == index, q.symbol
+        # no index constant that the declaration does not have
+        constants = {name for name in vars(md) if re.fullmatch(prefix + r"_[A-Z0-9]+", name)}
+        assert constants == set(symbols), constants ^ set(symbols)
+    # The plant module re-exports the state and algebraic indices with the same values.
+    for q in md.STATES + md.ALGEBRAICS:
+        assert getattr(pl, q.symbol) == getattr(md, q.symbol), q.symbol
+
+
+def test_packed_vector_follows_the_declaration():
+    """Each parameter lands at its declared index: perturbing one field moves exactly the
+    entry it feeds; every field reaches the kernels except the servo speed limit, which the
+    plant applies to the input."""
+    base = md.compile_model(P).vector
+    for field in dataclasses.fields(SvdpParameters):
+        value = getattr(P, field.name)
+        varied = dataclasses.replace(P, **{field.name: value + 0.01 if value == 0.0 else value * 1.01})
+        changed = np.flatnonzero(md.compile_model(varied).vector != base)
+        if field.name == "servo_speed_limit_rad_s":
+            assert changed.size == 0
+            continue
+        assert changed.size == 1, (field.name, changed)
+        entry = md.PARAMETERS[changed[0]]
+        assert entry.source == field.name
+        per = 2.0 * math.pi if entry.kind == "per_radian" else 1.0
+        assert base[changed[0]] * per == pytest.approx(value, rel=1e-15)
+    tables = md.compile_model(P).tables
+    for entry, value in zip(md.PARAMETERS, base):
+        if entry.kind.startswith("grid"):
+            grid = getattr(tables, entry.source)
+            expected = grid[0] if entry.kind == "grid_start" else grid[1] - grid[0]
+            assert value == pytest.approx(expected, rel=1e-9), entry.name
