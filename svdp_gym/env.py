@@ -173,7 +173,8 @@ class SvdpEnv(gym.Env):
     - v0: initial release.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+    # Class value for action_repeat = 1; __init__ sets each instance's real-time rate.
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 1.0 / CONTROL_PERIOD_S}
 
     def __init__(self, direction: str = "positive", trajectory: Any = "quintic", start: str | None = None,
                  sensor_noise: bool | SensorConfig = False, randomize: bool | RandomizationRanges = False,
@@ -205,6 +206,8 @@ class SvdpEnv(gym.Env):
         self.sensor_config = sensor_config
         self.randomization: RandomizationRanges | None = randomization
         self.action_repeat = int(action_repeat)
+        # RecordVideo takes one frame per step: one step is action_repeat control periods.
+        self.metadata = {**type(self).metadata, "render_fps": 1.0 / (CONTROL_PERIOD_S * self.action_repeat)}
         self.base_params = base_params
         self.reward_config = reward_config
         self.render_mode = render_mode
@@ -373,9 +376,14 @@ class SvdpEnv(gym.Env):
     def render(self):
         if self.render_mode != "rgb_array":
             return None
-        from svdp_gym.rendering import HISTORY_COLUMNS, render_history
-        history = np.array(self._history, dtype=np.float64).reshape(-1, len(HISTORY_COLUMNS))
-        return render_history(history, self.reward_config.pressure_limit_bar)
+        from svdp_gym.rendering import TraceRenderer, plot_ranges
+        limit = self.reward_config.pressure_limit_bar
+        renderer = getattr(self, "_renderer", None)  # made on the first frame, kept: it draws only new rows
+        if renderer is None or renderer.pressure_limit_bar != limit:
+            renderer = self._renderer = TraceRenderer(limit)
+        ranges = plot_ranges(self._episode_periods * CONTROL_PERIOD_S, self.trajectory.velocity_m_s, limit,
+                             self.plant.params.stroke_m, self._speed_limit)
+        return renderer.render(self._history, ranges)
 
     # ------------------------------------------------------------------ helpers
     def _set_trajectory(self, traj: Trajectory) -> None:
