@@ -74,8 +74,8 @@ class SvdpParameters:
     servo_damping: float = 0.35
     """zeta_m of eq. (2.15), table 2.5 (loaded up to 0.65)."""
     servo_speed_limit_rad_s: float = 3000.0 * RPM_TO_RAD_S
-    """Servo speed reference limit, +-3000 rpm: the pumps' maximum speed (table 2.4; section 2.2.3
-    calls 2250 rpm 75 % of the maximum). Table 2.4's 500 rpm minimum is a data-sheet figure that
+    """Servo speed reference limit, +-3000 rpm: the pumps' maximum speed (table 2.4), to which
+    section 7.1.2 limits the reference. Table 2.4's 500 rpm minimum is a data-sheet figure that
     the thesis itself runs below (+-250 rpm, table 5.1), so it is no model limit."""
 
     # --- valves -----------------------------------------------------------------------
