@@ -423,6 +423,12 @@ def consistency_report(params, meq_z):
     for x, sources in gravity_anchor_derivation().items():
         found = "; ".join(f"{name} {f / 1e3:.3f} kN" for name, f in sources)
         out.append(f"F_g({x * 1e3:.0f} mm): {found}; table {np.interp(x, POS_GRID_M, fg) / 1e3:.3f} kN")
+    fg_c, _ = table_gravity_force()
+    x150 = np.linspace(0.0, 0.15, 151)
+    deviation = np.max(np.abs(np.interp(x150, POS_GRID_M, fg) - eq_2_21(x150)))
+    slope_0 = (fg_c[1] - fg_c[4] / FG_LAMBDA_M) * 1e-3
+    out.append(f"F_g vs eq. 2.21 over 0-150 mm: largest difference {deviation:.1f} N; slope at 0 {slope_0:.1f} N/mm "
+               f"(eq. 2.21: -23.9)")
     # table 5.1 at -2500 rpm, 650 mm: the rod pump sees p_r minus its suction side at p_spring
     p_r, dp_rod = 63.9, 63.9 - CV_CRACK_BAR
     e_r = float(pump_eta(dp_rod, 2500, pr))
