@@ -323,7 +323,8 @@ def gravity_anchor_derivation():
         viscous = P.viscous_friction_positive_n_s_m if v > 0 else P.viscous_friction_negative_n_s_m
         return A_P * (p_p_bar - ALPHA * p_r_bar) * BAR - viscous * v - math.copysign(P.coulomb_friction_n, v)
 
-    rows = {label: {x: (p_p, p_r) for lab, x, p_p, p_r in TABLE_5_1 if lab == label} for label in ("-2500 rpm", "+2500 rpm")}
+    rows = {label: {x: (p_p, p_r) for lab, x, p_p, p_r in TABLE_5_1 if lab == label}
+            for label in ("-2500 rpm", "+2500 rpm")}
     out = {0.0: [("eq. 2.21 constant term", 3.72e3),
                  ("sec. 3.2: 6.4 kN at +225 mm/s", 6.4e3 - P.viscous_friction_positive_n_s_m * 0.225
                   - P.coulomb_friction_n)]}
@@ -465,9 +466,10 @@ def main():
         p = params[key]
         write_2d(name, [
             f"Volumetric efficiency of the {pump} gear pump, reconstruction of thesis figure "
-            f"{'2.5' if key == 'piston' else '2.6'} (built by tools/build_tables.py, see svdp_gym/data/README.md and docs/model.md).",
-            f"rows: |shaft speed| in rad/s (0..{PUMP_SPEED_MAX_RPM:g} rpm every 125 rpm); columns: |pressure difference "
-            "across the pump| in Pa (0..250 bar every 5 bar); values: eta, dimensionless 0..1.",
+            f"{'2.5' if key == 'piston' else '2.6'} (built by tools/build_tables.py, see svdp_gym/data/README.md "
+            "and docs/model.md).",
+            f"rows: |shaft speed| in rad/s (0..{PUMP_SPEED_MAX_RPM:g} rpm every 125 rpm); columns: |pressure "
+            "difference across the pump| in Pa (0..250 bar every 5 bar); values: eta, dimensionless 0..1.",
             f"eta = 1 - a*dp/n*(1+(n_s/n)^2) - c_inf*(1-exp(-n/n_0)) "
             f"[dp bar, n rpm], a={p['a']:.6g}, n_s={p['n_s']:.6g}, c_inf={p['c_inf']:.6g}, "
             f"n_0={p['n_0']:.6g}; clipped to [0,1]; n<250 rpm uses the 250 rpm value.",
