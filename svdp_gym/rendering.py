@@ -36,6 +36,10 @@ _RAD_S_TO_RPM = 60.0 / (2.0 * math.pi)
 _PLOT_SCALES = np.array([1.0, 1e3, 1e3, 1e3, 1e3, 1e-5, 1e-5, _RAD_S_TO_RPM, 100.0])
 """History column (SI) -> plot unit: s, mm, mm, mm/s, mm/s, bar, bar, rpm, %."""
 _SPOOL_RANGE_PCT = (-5.0, 105.0)
+_PRESSURE_AXIS_BAR = 100.0
+"""Top of the pressure axis to start with: the loaded chamber holds the gravity load at up to
+62 bar in negative motion (``python benchmarks/render_speed.py`` episode, conservative
+baseline); a relief-valve peak (170 / 200 bar) makes the axis grow to 200 bar."""
 _MAX_DOUBLINGS = 12
 """An axis grows by doubling its span up to 2**12 times; values beyond stay at the edge."""
 _DASH_PX = (6.0, 4.0)
@@ -75,9 +79,8 @@ def plot_ranges(duration_s: float, reference_velocity_m_s: np.ndarray, pressure_
                 stroke_m: float = NOMINAL.stroke_m,
                 servo_speed_limit_rad_s: float = NOMINAL.servo_speed_limit_rad_s) -> PlotRanges:
     """Ranges that fit an episode before it is run: its duration, the whole stroke, the
-    reference velocity with 30 % of its peak as margin, 0 to 4x the pressure limit (the
-    loaded chamber holds the gravity load near 60 bar in negative motion, measured with
-    the conservative baseline) and the servo limit with 10 % margin."""
+    reference velocity with 30 % of its peak as margin, 0 to 100 bar (or twice the pressure
+    limit, if higher) and the servo limit with 10 % margin."""
     v_ref = np.asarray(reference_velocity_m_s, dtype=np.float64) * 1e3
     v_ref = v_ref[np.isfinite(v_ref)]
     peak = float(np.abs(v_ref).max()) if v_ref.size else 0.0
@@ -87,7 +90,7 @@ def plot_ranges(duration_s: float, reference_velocity_m_s: np.ndarray, pressure_
     stroke_mm = stroke_m * 1e3
     servo_rpm = 1.1 * servo_speed_limit_rad_s * _RAD_S_TO_RPM
     return PlotRanges(time_s=(0.0, duration_s), position_mm=(-0.02 * stroke_mm, 1.02 * stroke_mm),
-                      velocity_mm_s=(v_lo, v_hi), pressure_bar=(0.0, 4.0 * pressure_limit_bar),
+                      velocity_mm_s=(v_lo, v_hi), pressure_bar=(0.0, max(_PRESSURE_AXIS_BAR, 2.0 * pressure_limit_bar)),
                       servo_rpm=(-servo_rpm, servo_rpm))
 
 
@@ -247,8 +250,8 @@ def _draw_polyline(image: np.ndarray, cols: np.ndarray, rows: np.ndarray, color:
         keep = np.mod(arc, on + off) < on
         c, r = c[keep], r[keep]
         dash_phase = dash_phase + float(length.sum())
-    ci = (c + 0.5).astype(np.intp)
-    ri = (r + 0.5).astype(np.intp)
+    ci = c.astype(np.intp)  # pixel i spans [i, i + 1), as in matplotlib's display coordinates
+    ri = r.astype(np.intp)
     image[ri, ci] = color
     image[ri + 1, ci] = color
     image[ri, ci + 1] = color
@@ -315,7 +318,8 @@ class TraceRenderer:
 
     def pixel(self, panel: str, time_s: float, value: float) -> tuple[float, float]:
         """(row, col) in the last frame of ``value`` (plot units: mm, mm/s, bar, rpm, %) at
-        ``time_s`` on ``panel`` (one of position, velocity, pressure, servo, spool)."""
+        ``time_s`` on ``panel`` (one of position, velocity, pressure, servo, spool); pixel
+        (i, j) spans rows [i, i + 1) and columns [j, j + 1)."""
         if panel not in _PANELS:
             raise ValueError(f"panel must be one of {_PANELS}, got {panel!r}")
         if self._background is None:
