@@ -22,8 +22,10 @@ RANDOM_TRAJECTORY = "random"
 """``trajectory="random"``: a new reference drawn at every reset (``svdp_gym.references``)."""
 _float = np.float64  # info values: numbers that are also numpy scalars (TorchRL reads their dtype)
 _int = np.int64
-_NEUTRAL_STEP_INFO = {"cost": _float(0.0), "cost_max": _float(0.0), "reward_tracking": _float(0.0),
-                      "reward_pressure": _float(0.0), "action_clipped": _int(0), "clipped_actions_total": _int(0)}
+REWARD_TERM_KEYS = ("reward_tracking", "reward_position", "reward_energy", "reward_action_rate", "reward_pressure")
+"""Info keys of the weighted reward terms (``svdp_gym.reward``); they add up to the reward."""
+_NEUTRAL_STEP_INFO = {"cost": _float(0.0), "cost_max": _float(0.0), **{key: _float(0.0) for key in REWARD_TERM_KEYS},
+                      "throttled_power_w": _float(0.0), "action_clipped": _int(0), "clipped_actions_total": _int(0)}
 """Per-step info keys with their neutral values, also in the reset info, so that vector-env
 infos (autoreset steps included) always hold every key."""
 _RAD_S_TO_RPM = 60.0 / (2.0 * math.pi)
@@ -90,13 +92,19 @@ class SvdpEnv(gym.Env):
 
     ## Rewards
 
-    Per 1 ms period, with e the true velocity error and p_min the lowest chamber pressure:
-    ``reward = 1 - min((e / e_scale)^2, 1) - min(w * max(p_min - 25 bar, 0), 1)`` with
-    ``e_scale = 0.1 m/s`` and ``w = 0.05 / bar`` by default, so every reward lies in [-1, 1]
-    and, while the limit holds and |e| <= e_scale, the return of an N-period episode is
-    ``N (1 - rms(e)^2 / e_scale^2)``. With ``action_repeat = k`` the reward is the mean
-    over the k periods. A terminated episode adds ``-1`` per remaining agent step, so
-    ending early never pays. ``info["cost"]`` is ``max(p_min - 25 bar, 0)`` in bar, for
+    Per 1 ms period, with e the true velocity error, e_x the position error, p_min the lowest
+    chamber pressure, P the power throttled in the valves and |da/dt| the action rate, five
+    terms (``svdp_gym.reward``): tracking ``w_v (1 - min((e / e_scale)^2, 1))``, position
+    ``w_x (1 - min((e_x / 10 mm)^2, 1))``, energy ``w_E (1 - min(P / 100 W, 1))``, action
+    rate ``w_u (1 - min((|da/dt| / 100 /s)^2, 1))`` and pressure
+    ``-min(w * max(p_min - 25 bar, 0), 1)``, with ``e_scale = 0.1 m/s``, ``w = 0.05 / bar``
+    and weights ``(w_v, w_x, w_E, w_u) = (0.6, 0.2, 0.1, 0.1)`` by default (they sum to 1), so
+    every reward lies in [-1, 1] and is non-negative while the limit holds. The tracking
+    terms of an N-period episode sum to ``w_v N (1 - rms(e)^2 / e_scale^2)`` while
+    |e| <= e_scale: the return falls strictly with the rms velocity error. Each weighted term
+    is in ``info`` and they add up to the reward. With ``action_repeat = k`` the reward is
+    the mean over the k periods. A terminated episode adds ``-1`` per remaining agent step,
+    so ending early never pays. ``info["cost"]`` is ``max(p_min - 25 bar, 0)`` in bar, for
     constrained-RL libraries; with ``action_repeat = k`` it is the mean over the k periods,
     like the reward, so episode cost sums compare across k (sum * k * 1 ms = bar s above the
     limit), and ``info["cost_max"]`` is the largest of the k.
@@ -128,8 +136,9 @@ class SvdpEnv(gym.Env):
     the true state after the step (``piston_position_m``, ``piston_velocity_m_s``,
     ``p_piston_bar``, ``p_rod_bar``, ``servo_speed_rpm``, ``valve_spool``), the reference
     (``reference_position_m``, ``reference_velocity_m_s``), ``cost`` and ``cost_max``, the
-    reward terms ``reward_tracking`` and ``reward_pressure`` (without the termination
-    penalty), ``action_clipped`` (entries clipped this step) and ``clipped_actions_total``.
+    weighted reward terms ``reward_tracking``, ``reward_position``, ``reward_energy``,
+    ``reward_action_rate`` and ``reward_pressure`` (without the termination penalty),
+    ``throttled_power_w`` (valve + relief, mean over the step), ``action_clipped`` (entries clipped this step) and ``clipped_actions_total``.
     ``reset`` returns the state and reference keys, every other per-step key at its neutral
     value (0), so vector-env infos always hold them, ``remaining_periods`` and, with
     ``trajectory="random"``, ``reference``: the drawn reference as a dict of plain values.
@@ -227,6 +236,7 @@ class SvdpEnv(gym.Env):
         self._stop_high = self.base_params.stroke_m - END_STOP_TOLERANCE_M
         self._k = 0
         self._previous_action = (0.0, 0.0)
+        self._loss_energy = 0.0
         self._measured = (0.0, 0.0)
         self._metrics = EpisodeMetrics(CONTROL_PERIOD_S)
         self._clip_count = 0
@@ -264,6 +274,7 @@ class SvdpEnv(gym.Env):
         self.sensor.reset(x0)
         self._k = 0
         self._previous_action = (0.0, 0.0)
+        self._loss_energy = 0.0
         self._clip_count = 0
         self._metrics = EpisodeMetrics(CONTROL_PERIOD_S)
         self._history = []
@@ -307,8 +318,16 @@ class SvdpEnv(gym.Env):
         measure = self.sensor.measure
         k = self._k
         last = state.tolist()  # the last finite state, restored if a period diverges
-        energy_backup = plant.energy_j.tolist()
-        tracking_sum = pressure_sum = cost_sum = cost_max = 0.0
+        energy = plant.energy_j
+        energy_backup = energy.tolist()
+        dt = CONTROL_PERIOD_S
+        # |da/dt| of this agent step, the same for each of its periods (comparable across action_repeat)
+        a_prev0, a_prev1 = self._previous_action
+        change = max(abs(c0 - a_prev0), abs(c1 - a_prev1))
+        action_rate = change / (self.action_repeat * dt)
+        loss_energy = self._loss_energy
+        sums = [0.0, 0.0, 0.0, 0.0, 0.0]
+        cost_sum = cost_max = power_sum = 0.0
         terminated = False
         reason = None
         periods = 0
@@ -325,9 +344,18 @@ class SvdpEnv(gym.Env):
             p_p = s[2]
             p_r = s[3]
             velocity_error = ref_v[k] - s[1]
-            tracking, pressure_term, cost = step_reward(velocity_error, p_p if p_p < p_r else p_r, config)
-            tracking_sum += tracking
-            pressure_sum += pressure_term
+            position_error = ref_x[k] - position
+            loss_now = float(energy[1] + energy[2])  # valve + relief throttled energy since reset
+            throttled_power = (loss_now - loss_energy) / dt
+            loss_energy = loss_now
+            power_sum += throttled_power
+            tracking, position_term, energy_term, rate_term, pressure_term, cost = step_reward(
+                velocity_error, p_p if p_p < p_r else p_r, config, position_error, throttled_power, action_rate)
+            sums[0] += tracking
+            sums[1] += position_term
+            sums[2] += energy_term
+            sums[3] += rate_term
+            sums[4] += pressure_term
             cost_sum += cost
             if cost > cost_max:
                 cost_max = cost
@@ -336,7 +364,7 @@ class SvdpEnv(gym.Env):
             if window_start <= k < window_stop:
                 if k == window_start:
                     metrics.energy_start = tuple(plant.energy_j.tolist())
-                metrics.add(velocity_error, ref_x[k] - position, p_p, cost)
+                metrics.add(velocity_error, position_error, p_p, cost)
                 if k == window_last:
                     metrics.energy_end = tuple(plant.energy_j.tolist())
             if position <= stop_low or position >= stop_high:
@@ -348,16 +376,17 @@ class SvdpEnv(gym.Env):
         if ideal_sensor:
             self._measured = (last[0], last[1])
         self._previous_action = (c0, c1)
+        self._loss_energy = float(loss_energy)
         n = periods if periods > 0 else 1
-        tracking = tracking_sum / n
-        pressure = pressure_sum / n
-        reward = tracking + pressure
+        terms = [x / n for x in sums]
+        reward = terms[0] + terms[1] + terms[2] + terms[3] + terms[4]
         truncated = not terminated and k >= end
         info = self._state_info(last, k)
         info["cost"] = _float(cost_sum / n)
         info["cost_max"] = _float(cost_max)
-        info["reward_tracking"] = _float(tracking)
-        info["reward_pressure"] = _float(pressure)
+        for key, value in zip(REWARD_TERM_KEYS, terms):
+            info[key] = _float(value)
+        info["throttled_power_w"] = _float(power_sum / n)
         info["action_clipped"] = _int(clipped)
         info["clipped_actions_total"] = _int(self._clip_count)
         if terminated:

@@ -1,16 +1,27 @@
 """Reward, pressure-limit cost and episode metrics of the SvDP tracking task.
 
-Per control period (1 ms) with velocity error e and lowest chamber pressure p_min:
+The thesis' problem (chapter 1) is velocity tracking under a 25 bar limit on the lowest
+chamber pressure, with as little energy throttled in the valves as possible. Per control
+period (1 ms), with velocity error e_v, position error e_x, lowest chamber pressure p_min,
+power throttled in the proportional and relief valves P_loss and the rate of change of the
+action |da/dt| (largest entry, per second), every term in [0, 1]:
 
-    tracking  = 1 - min((e / e_scale)^2, 1)                     in [0, 1]
-    cost      = max(p_min - 25 bar, 0)                          in bar (info["cost"])
-    pressure  = -min(pressure_weight * cost, 1)                 in [-1, 0]
-    reward    = tracking + pressure                             in [-1, 1]
+    tracking     = 1 - min((e_v / e_scale)^2, 1)
+    position     = 1 - min((e_x / x_scale)^2, 1)
+    energy       = 1 - min(P_loss / P_scale, 1)
+    action_rate  = 1 - min((|da/dt| / rate_scale)^2, 1)
+    cost         = max(p_min - 25 bar, 0)                          in bar (info["cost"])
+    pressure     = -min(pressure_weight * cost, 1)                 in [-1, 0]
+    reward       = w_v tracking + w_x position + w_E energy + w_u action_rate + pressure
 
-While |e| <= e_scale and the limit holds, an episode of N periods returns
-N (1 - rms(e)^2 / e_scale^2): a strictly decreasing function of the rms velocity error.
-A terminated episode (end stop, non-finite state) adds ``-remaining`` periods, the worst
-reward every remaining period could have earned, so ending early never pays.
+with the weights w summing to 1, so the reward lies in [-1, 1] and is non-negative while the
+limit holds. Each weighted term is reported in ``info`` (``reward_tracking``,
+``reward_position``, ``reward_energy``, ``reward_action_rate``, ``reward_pressure``); they
+add up to the reward. While |e_v| <= e_scale, the tracking terms of an episode of N periods
+sum to w_v N (1 - rms(e_v)^2 / e_scale^2): the return is strictly decreasing in the rms
+velocity error for any fixed other terms. A terminated episode (end stop, non-finite state)
+adds ``-remaining`` periods, the worst reward every remaining period could have earned, so
+ending early never pays.
 """
 from __future__ import annotations
 
@@ -23,35 +34,66 @@ from svdp_gym.constants import PRESSURE_LIMIT_BAR
 
 BAR = 1e5
 
+_WEIGHTS = ("tracking_weight", "position_weight", "energy_weight", "action_rate_weight")
+
 
 @dataclass(frozen=True)
 class RewardConfig:
-    """Weights of the reward (see module docstring)."""
+    """Weights and scales of the reward (see module docstring); weights must sum to 1."""
 
     velocity_error_scale_m_s: float = 0.1
-    """e_scale: velocity error at which the tracking reward reaches 0 (100 mm/s)."""
+    """e_scale: velocity error at which the tracking term reaches 0 (100 mm/s)."""
     pressure_limit_bar: float = PRESSURE_LIMIT_BAR
     """Upper limit on the lowest chamber pressure (thesis section 3.2)."""
     pressure_weight_per_bar: float = 0.05
-    """Penalty per bar above the limit, per period (2 bar costs as much as e = 32 mm/s)."""
+    """Penalty per bar above the limit, per period (20 bar above it cost a whole period's reward)."""
+    tracking_weight: float = 0.6
+    """w_v: share of the velocity tracking term, the thesis' figure of merit."""
+    position_weight: float = 0.2
+    """w_x: share of the position term (the position loop of chapter 7 is part of the task)."""
+    position_error_scale_m: float = 0.01
+    """x_scale: position error at which the position term reaches 0 (10 mm)."""
+    energy_weight: float = 0.1
+    """w_E: share of the throttling term (the SvDP exists to avoid throttling losses)."""
+    throttled_power_scale_w: float = 100.0
+    """P_scale: throttled power (proportional + relief valves) at which the energy term reaches 0.
+    A half-open valve at standstill throttles 23 W, the high-performance negative controller
+    11 W on average over its stroke (docs/reward.md)."""
+    action_rate_weight: float = 0.1
+    """w_u: share of the action-rate term (servo and spool chatter wear the drive)."""
+    action_rate_scale_per_s: float = 100.0
+    """rate_scale: |da/dt| at which the action-rate term reaches 0 (a full swing in 20 ms)."""
 
     def __post_init__(self) -> None:
-        for name in ("velocity_error_scale_m_s", "pressure_limit_bar", "pressure_weight_per_bar"):
-            value = getattr(self, name)
+        for f in self.__dataclass_fields__:
+            value = getattr(self, f)
             if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
-                raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
-            if not math.isfinite(value) or value <= 0:
-                raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-            object.__setattr__(self, name, float(value))
+                raise TypeError(f"{f} must be a real number, got {type(value).__name__}")
+            lower_ok = value >= 0 if f in _WEIGHTS else value > 0
+            if not math.isfinite(value) or not lower_ok:
+                bound = ">= 0" if f in _WEIGHTS else "> 0"
+                raise ValueError(f"{f} must be a finite number {bound}, got {value!r}")
+            object.__setattr__(self, f, float(value))
+        total = sum(getattr(self, w) for w in _WEIGHTS)
+        if abs(total - 1.0) > 1e-9:
+            raise ValueError(f"the weights {_WEIGHTS} must sum to 1 (so the reward stays in [-1, 1]), got {total}")
 
 
-def step_reward(velocity_error_m_s: float, lowest_pressure_pa: float, config: RewardConfig) -> tuple[float, float, float]:
-    """(tracking term, pressure term, cost in bar) of one control period."""
+def step_reward(velocity_error_m_s: float, lowest_pressure_pa: float, config: RewardConfig,
+                position_error_m: float = 0.0, throttled_power_w: float = 0.0,
+                action_rate_per_s: float = 0.0) -> tuple[float, float, float, float, float, float]:
+    """Weighted terms (tracking, position, energy, action rate, pressure) and cost in bar of one period."""
     ratio = velocity_error_m_s / config.velocity_error_scale_m_s
-    tracking = 1.0 - min(ratio * ratio, 1.0)
+    tracking = config.tracking_weight * (1.0 - min(ratio * ratio, 1.0))
+    ratio = position_error_m / config.position_error_scale_m
+    position = config.position_weight * (1.0 - min(ratio * ratio, 1.0))
+    loss = throttled_power_w / config.throttled_power_scale_w
+    energy = config.energy_weight * (1.0 - min(loss if loss > 0.0 else 0.0, 1.0))
+    ratio = action_rate_per_s / config.action_rate_scale_per_s
+    action_rate = config.action_rate_weight * (1.0 - min(ratio * ratio, 1.0))
     cost = max(lowest_pressure_pa / BAR - config.pressure_limit_bar, 0.0)
     pressure = -min(config.pressure_weight_per_bar * cost, 1.0)
-    return tracking, pressure, cost
+    return tracking, position, energy, action_rate, pressure, cost
 
 
 def termination_penalty(remaining_periods: int) -> float:

@@ -26,7 +26,8 @@ HARD_KWARGS = dict(trajectory="ramp", sensor_noise=True, randomize=True, action_
 
 STEP_INFO_KEYS = ("piston_position_m", "piston_velocity_m_s", "reference_position_m", "reference_velocity_m_s",
                   "p_piston_bar", "p_rod_bar", "servo_speed_rpm", "valve_spool", "cost", "cost_max",
-                  "reward_tracking", "reward_pressure", "action_clipped", "clipped_actions_total")
+                  "reward_tracking", "reward_position", "reward_energy", "reward_action_rate", "reward_pressure",
+                  "throttled_power_w", "action_clipped", "clipped_actions_total")
 METRIC_KEYS = ("rms_velocity_error_mm_s", "max_velocity_error_mm_s", "rms_position_error_mm",
                "max_position_error_mm", "time_above_limit_s", "max_limit_excess_bar",
                "hydraulic_energy_j", "valve_throttled_energy_j")
@@ -272,34 +273,67 @@ def test_observation_entries_decode_to_info():
 # ----------------------------------------------------------------------------- rewards
 
 
+TERMS = env_module.REWARD_TERM_KEYS
+TRACKING_ONLY = RewardConfig(tracking_weight=1.0, position_weight=0.0, energy_weight=0.0, action_rate_weight=0.0)
+
+
 def test_step_reward_terms_match_reward_module():
     config = RewardConfig()
     env = gym.make(NEGATIVE)
-    _, rewards, infos, _, _ = rollout(env, lambda o: feed_forward(o, 1.0, 5.0, valve=-1.0), max_steps=4000)
+    rng = np.random.default_rng(0)
+    # feed-forward with the valve mostly shut, now and then flicked open: every term is active
+    observations, rewards, infos, _, _ = rollout(
+        env, lambda o: feed_forward(o, 1.0, 5.0, valve=float(rng.choice([-1.0] * 19 + [1.0]))), max_steps=4000)
     assert max(i["cost"] for i in infos[1:]) > 0.0  # the limit is exceeded somewhere
-    for reward, info in zip(rewards, infos[1:]):
+    assert max(i["throttled_power_w"] for i in infos[1:]) > 5.0  # measured 10.3 W
+    previous = observations[:-1, INDEX["previous_servo_action"]:]
+    current = observations[1:, INDEX["previous_servo_action"]:]
+    rates = np.abs(current.astype(np.float64) - previous).max(axis=1) / 1e-3
+    assert rates.max() > config.action_rate_scale_per_s
+    for reward, info, rate in zip(rewards, infos[1:], rates):
         e = info["reference_velocity_m_s"] - info["piston_velocity_m_s"]
+        e_x = info["reference_position_m"] - info["piston_position_m"]
         p_min = min(info["p_piston_bar"], info["p_rod_bar"]) * 1e5
-        tracking, pressure, cost = step_reward(e, p_min, config)
-        assert info["reward_tracking"] == pytest.approx(tracking, abs=1e-12)
-        assert info["reward_pressure"] == pytest.approx(pressure, abs=1e-9)
+        *terms, cost = step_reward(e, p_min, config, e_x, info["throttled_power_w"], rate)
+        for key, term in zip(TERMS, terms):
+            assert info[key] == pytest.approx(term, abs=1e-9), key
         assert info["cost"] == pytest.approx(cost, abs=1e-9)
-        assert reward == info["reward_tracking"] + info["reward_pressure"]
+        assert reward == pytest.approx(sum(info[key] for key in TERMS), abs=1e-12)
+
+
+def test_throttling_at_rest_costs_reward():
+    """A valve held open at standstill throttles the held load: the energy term sees it."""
+    shut, open_ = gym.make(POSITIVE), gym.make(POSITIVE)
+    _, _, infos_shut, _, _ = rollout(shut, lambda o: np.array([0.0, -1.0], dtype=np.float32), max_steps=500)
+    _, _, infos_open, _, _ = rollout(open_, lambda o: np.array([0.0, 0.0], dtype=np.float32), max_steps=500)
+    w = RewardConfig().energy_weight
+    assert all(i["reward_energy"] == w for i in infos_shut[1:])
+    assert np.mean([i["reward_energy"] for i in infos_open[-100:]]) < w
 
 
 def test_return_is_monotone_in_rms_velocity_error(ff_positive):
-    e_scale = RewardConfig().velocity_error_scale_m_s
-    rms, returns = [], []
+    config = RewardConfig()
+    e_scale = config.velocity_error_scale_m_s
+    rms, tracking_returns = [], []
     for _, rewards, infos, terminated, truncated in ff_positive.values():
         assert truncated and not terminated
         errors = velocity_errors(infos)  # every period of the episode, from info
         assert np.abs(errors).max() <= e_scale and sum(i["cost"] for i in infos[1:]) == 0.0
         n = len(rewards)
         rms.append(float(np.sqrt(np.mean(errors ** 2))))
-        returns.append(float(np.sum(rewards)))
-        assert returns[-1] == pytest.approx(n * (1.0 - rms[-1] ** 2 / e_scale ** 2), rel=1e-12, abs=1e-9)
+        tracking_returns.append(float(sum(i["reward_tracking"] for i in infos[1:])))
+        expected = config.tracking_weight * n * (1.0 - rms[-1] ** 2 / e_scale ** 2)
+        assert tracking_returns[-1] == pytest.approx(expected, rel=1e-12, abs=1e-9)
     assert len(set(rms)) == len(rms)
-    assert list(np.argsort(rms)) == list(np.argsort(returns)[::-1])
+    assert list(np.argsort(rms)) == list(np.argsort(tracking_returns)[::-1])
+
+
+def test_tracking_only_reward_is_the_velocity_rms_identity():
+    env = gym.make(POSITIVE, reward=TRACKING_ONLY)
+    _, rewards, infos, _, _ = rollout(env, lambda o: feed_forward(o, 0.9))
+    errors = velocity_errors(infos)
+    e_scale = TRACKING_ONLY.velocity_error_scale_m_s
+    assert float(np.sum(rewards)) == pytest.approx(len(rewards) * (1.0 - np.mean(errors ** 2) / e_scale ** 2), rel=1e-12)
 
 
 def test_step_rewards_lie_in_minus_one_one():
@@ -310,9 +344,13 @@ def test_step_rewards_lie_in_minus_one_one():
                        lambda o: np.array([-1.0, -1.0], dtype=np.float32),
                        lambda o: feed_forward(o, 1.0, 5.0, valve=-1.0)):
             _, rewards, infos, terminated, _ = rollout(env, policy, max_steps=3000)
-            base = np.array([i["reward_tracking"] + i["reward_pressure"] for i in infos[1:]])
+            base = np.array([sum(i[key] for key in TERMS) for i in infos[1:]])
             assert np.all(base >= -1.0) and np.all(base <= 1.0)
-            assert all(0.0 <= i["reward_tracking"] <= 1.0 and -1.0 <= i["reward_pressure"] <= 0.0 for i in infos[1:])
+            config = RewardConfig()
+            weights = (config.tracking_weight, config.position_weight, config.energy_weight, config.action_rate_weight)
+            for info in infos[1:]:
+                assert all(0.0 <= info[key] <= w for key, w in zip(TERMS, weights))
+                assert -1.0 <= info["reward_pressure"] <= 0.0
             if not terminated:
                 np.testing.assert_array_equal(rewards, base)
 
@@ -331,11 +369,11 @@ def test_end_stop_terminates_and_never_pays(action_repeat):
     assert steps < math.ceil(periods / action_repeat)
     remaining_agent_steps = math.ceil((periods - env.unwrapped._k) / action_repeat)
     assert remaining_agent_steps > 0
-    penalty = rewards[-1] - (last["reward_tracking"] + last["reward_pressure"])
+    penalty = rewards[-1] - sum(last[key] for key in TERMS)
     assert penalty == pytest.approx(-remaining_agent_steps, abs=1e-9)
     # any non-terminated continuation of the same prefix earns at least -1 per remaining step
-    best_without_termination_lower_bound = float(np.sum(rewards[:-1])) + (
-        last["reward_tracking"] + last["reward_pressure"]) - remaining_agent_steps
+    best_without_termination_lower_bound = float(np.sum(rewards[:-1])) + sum(
+        last[key] for key in TERMS) - remaining_agent_steps
     assert float(np.sum(rewards)) <= best_without_termination_lower_bound + 1e-9
     if action_repeat == 1:
         assert steps + remaining_agent_steps == periods
@@ -438,7 +476,7 @@ def test_full_id_runs_both_strokes():
 
 def test_action_repeat_steps_and_mean_reward():
     def constant_policy(o):
-        return np.array([0.3, -1.0], dtype=np.float32)
+        return np.array([0.3, 0.0], dtype=np.float32)  # from the initial previous action (0, 0): servo changes
     one = gym.make(POSITIVE)
     five = gym.make(POSITIVE, action_repeat=5)
     _, r1, i1, _, tr1 = rollout(one, feed_forward)
@@ -449,7 +487,13 @@ def test_action_repeat_steps_and_mean_reward():
     # with the same actions held, the k=5 reward is the mean of the five 1 ms rewards
     _, r1, i1, _, _ = rollout(one, constant_policy, max_steps=500)
     _, r5, i5, _, _ = rollout(five, constant_policy, max_steps=100)
-    np.testing.assert_allclose(r5, r1.reshape(100, 5).mean(axis=1), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(r5[1:], r1[5:].reshape(99, 5).mean(axis=1), rtol=0, atol=1e-12)
+    # the first step's action change is a rate over the agent step: 0.3 in 5 ms vs in 1 ms
+    config = RewardConfig()
+    rate_term = [config.action_rate_weight * (1.0 - min((float(np.float32(0.3)) / (k * 1e-3) / config.action_rate_scale_per_s) ** 2, 1.0))
+                 for k in (5, 1)]
+    assert i5[1]["reward_action_rate"] == pytest.approx(rate_term[0], abs=1e-9)
+    assert i1[1]["reward_action_rate"] == pytest.approx(rate_term[1], abs=1e-9)
     assert i5[-1]["piston_position_m"] == i1[-1]["piston_position_m"]
     assert i5[-1]["cost_max"] == max(i["cost"] for i in i1[-5:])
     assert i5[-1]["cost"] == pytest.approx(np.mean([i["cost"] for i in i1[-5:]]), abs=1e-12)
@@ -634,3 +678,8 @@ def test_docstring_matches_spaces_and_reward_defaults():
     config = RewardConfig()
     assert f"e_scale = {config.velocity_error_scale_m_s:g} m/s" in doc
     assert f"w = {config.pressure_weight_per_bar:g} / bar" in doc
+    weights = (config.tracking_weight, config.position_weight, config.energy_weight, config.action_rate_weight)
+    assert "(w_v, w_x, w_E, w_u) = ({:g}, {:g}, {:g}, {:g})".format(*weights) in doc
+    assert f"e_x / {config.position_error_scale_m * 1e3:g} mm" in doc
+    assert f"P / {config.throttled_power_scale_w:g} W" in doc
+    assert f"|da/dt| / {config.action_rate_scale_per_s:g} /s" in doc
