@@ -9,7 +9,9 @@
   :func:`load_agent` rebuilds the policy from the zip path alone, :func:`shipped_agents`
   lists them.
 
-Training and evaluation are driven by ``train.py`` in the repository root.
+Training, evaluation and comparison live in :mod:`agents.training` (imports torch and
+stable-baselines3), :mod:`agents.evaluation` and :mod:`agents.compare`; :mod:`agents.cli` is
+the command line that ``train.py`` runs. See docs/agents.md.
 """
 from .config import ALGOS, ConfigError, build_env_kwargs, load_hyperparams, parse_kwargs
 from .residual import AgentPolicy, ResidualWrapper, compose

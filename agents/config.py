@@ -1,4 +1,10 @@
-"""Hyperparameters (``agents/hyperparams/<algo>.yaml``) and env-kwarg handling.
+"""What a user configures: algorithm, hyperparameters, env id, env kwargs, baseline name.
+
+Every check here raises :class:`ConfigError` with a message that names the bad value, so the
+command line (``agents.cli``) can report it in one line.
+
+Hyperparameters (``agents/hyperparams/<algo>.yaml``)
+----------------------------------------------------
 
 Each YAML file holds a ``default`` entry and optional per-env-id entries (rl-baselines3-zoo
 style). An id entry is merged over ``default`` (mappings such as ``env_kwargs`` or
@@ -24,10 +30,19 @@ from typing import Any
 
 import yaml
 
+from svdp_gym.constants import ENV_IDS
+
 HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
 ALGOS = ("sac", "td3", "ppo")
 SCRIPT_KEYS = ("n_timesteps", "n_envs", "env_kwargs", "residual", "residual_scale", "action_noise",
                "eval_freq", "eval_episodes", "checkpoint_freq")
+ENV_ID_OF = {direction: env_id for env_id, direction in ENV_IDS.items()}
+"""Motion direction -> registered env id (the inverse of ``svdp_gym.constants.ENV_IDS``)."""
+DEFAULT_ALGO = "td3"
+DEFAULT_ENV = ENV_ID_OF["positive"]
+TRAINING_ONLY_KWARGS = ("reward", "action_repeat")
+"""Env kwargs that shape training only: evaluation always runs the env at 1 ms with the
+default reward (the agent's action repeat is replayed by :class:`agents.AgentPolicy`)."""
 
 
 class ConfigError(ValueError):
@@ -105,3 +120,48 @@ def build_env_kwargs(kwargs: dict[str, Any]) -> dict[str, Any]:
 def env_name(env_id: str) -> str:
     """``svdp_gym/SvDP-Positive-v0`` -> ``SvDP-Positive-v0`` (for file names)."""
     return env_id.split("/")[-1]
+
+
+def evaluation_kwargs(env_kwargs: dict[str, Any]) -> dict[str, Any]:
+    """``env_kwargs`` without the training-only entries (:data:`TRAINING_ONLY_KWARGS`)."""
+    return {k: v for k, v in env_kwargs.items() if k not in TRAINING_ONLY_KWARGS}
+
+
+def direction_of(env_id: str) -> str:
+    """Motion direction of a registered env id ("full" for an id without one)."""
+    import gymnasium as gym
+
+    import svdp_gym  # noqa: F401  (registers the ids)
+
+    try:
+        spec = gym.spec(env_id)
+    except gym.error.Error as exc:
+        raise ConfigError(f"unknown env id {env_id!r} ({exc}); registered SvDP ids: {', '.join(ENV_IDS)}") from None
+    return (spec.kwargs or {}).get("direction", "full")
+
+
+def check_env(env_id: str, env_kwargs: dict[str, Any]) -> None:
+    """Build and reset the env once, so that a bad id or kwarg fails here with a clear message."""
+    import gymnasium as gym
+
+    direction_of(env_id)
+    try:
+        env = gym.make(env_id, **env_kwargs)
+        env.reset(seed=0)
+        env.close()
+    except (TypeError, ValueError, KeyError, gym.error.Error) as exc:
+        raise ConfigError(f"cannot make {env_id} with env kwargs {env_kwargs!r}: {exc}") from None
+
+
+def check_baseline(name: str | None, direction: str) -> None:
+    """A baseline name (or None) that ``baselines.make`` accepts for ``direction``."""
+    if not name:
+        return
+    import baselines
+
+    if name not in baselines.available():
+        raise ConfigError(f"unknown baseline {name!r}: choose one of {', '.join(baselines.available())}")
+    try:
+        baselines.make(name, direction)
+    except ValueError as exc:
+        raise ConfigError(f"baseline {name!r} cannot run on this env: {exc}") from None

@@ -16,9 +16,9 @@ Decision period
 The baseline controllers are discretised at 1 ms (Tustin), so they must run every control
 period. :class:`ResidualWrapper` therefore wraps an env built with ``action_repeat=1`` and
 repeats itself: one agent step holds the residual for ``action_repeat`` periods while the
-baseline is updated every 1 ms from the latest observation. The agent's reward is the one the
-env would give with the same ``action_repeat``: the mean tracking + pressure reward over the
-periods run, and on termination ``-ceil(remaining periods / action_repeat)``.
+baseline is updated every 1 ms from the latest observation. The agent's reward is the mean of
+the 1 ms rewards over the periods run (what the env's own ``action_repeat`` gives for a held
+action) and, on termination, ``-ceil(remaining periods / action_repeat)`` as the env's own.
 
 :class:`AgentPolicy` replays exactly this at evaluation time on a plain ``action_repeat=1``
 env (the agent is queried every ``action_repeat``-th call and its action held), so a trained
@@ -34,7 +34,8 @@ import gymnasium as gym
 import numpy as np
 
 
-def _scale_vector(scale: float | Sequence[float], size: int = 2) -> np.ndarray:
+def residual_scale_vector(scale: float | Sequence[float], size: int = 2) -> np.ndarray:
+    """``scale`` broadcast to one float32 entry per action dimension; ValueError unless finite and >= 0."""
     arr = np.broadcast_to(np.asarray(scale, dtype=np.float64), (size,)).astype(np.float32)
     if not np.all(np.isfinite(arr)) or np.any(arr < 0):
         raise ValueError(f"residual_scale must be finite and >= 0, got {scale!r}")
@@ -45,6 +46,11 @@ def compose(baseline_action: np.ndarray, residual: np.ndarray, scale: np.ndarray
     """``clip(baseline_action + scale * clip(residual, -1, 1), -1, 1)`` as float32."""
     r = np.clip(np.asarray(residual, dtype=np.float32), -1.0, 1.0)
     return np.clip(np.asarray(baseline_action, dtype=np.float32) + scale * r, -1.0, 1.0).astype(np.float32)
+
+
+def reward_terms(info: dict[str, Any]) -> float:
+    """Sum of the env's ``reward_*`` info terms: the period's reward without the termination penalty."""
+    return float(sum(float(v) for k, v in info.items() if k.startswith("reward_")))
 
 
 def _direction(env: gym.Env) -> str:
@@ -79,7 +85,7 @@ class ResidualWrapper(gym.Wrapper):
             raise ValueError(f"action_repeat must be an integer >= 1, got {action_repeat!r}")
         self.baseline_name = baseline
         self.baseline = make_baseline(baseline, _direction(env))
-        self.residual_scale = _scale_vector(residual_scale, env.action_space.shape[0])
+        self.residual_scale = residual_scale_vector(residual_scale, env.action_space.shape[0])
         self.action_repeat = int(action_repeat)
         self._obs: np.ndarray | None = None
         self._start = True
@@ -108,7 +114,7 @@ class ResidualWrapper(gym.Wrapper):
             self._start = False
             obs, reward, terminated, truncated, info = self.env.step(compose(base, residual, self.residual_scale))
             periods += 1
-            step_dense = float(info.get("reward_tracking", reward)) + float(info.get("reward_pressure", 0.0))
+            step_dense = float(reward) if not terminated else reward_terms(info)
             dense += step_dense
             cost = max(cost, float(info.get("cost", 0.0)))
             if terminated:
@@ -140,7 +146,7 @@ class AgentPolicy:
         self.model = model
         self.action_repeat = int(action_repeat)
         self.residual = residual
-        self.residual_scale = _scale_vector(residual_scale)
+        self.residual_scale = residual_scale_vector(residual_scale)
         self.baseline = make_baseline(residual, direction) if residual else None
         self.name = name
         self._count = 0

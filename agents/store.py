@@ -5,16 +5,40 @@ baseline and scale) and, for shipped agents, their evaluation figures.
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 from typing import Any
+
+import numpy as np
+
+from svdp_gym.constants import ENV_IDS
 
 from .config import ConfigError, algo_class
 from .residual import AgentPolicy
 
 TRAINED_DIR = Path(__file__).resolve().parent / "trained"
-DIRECTIONS = {"svdp_gym/SvDP-Positive-v0": "positive", "svdp_gym/SvDP-Negative-v0": "negative",
-              "svdp_gym/SvDP-Full-v0": "full"}
+
+
+def plain(value: Any) -> Any:
+    """JSON / YAML-safe copy (dataclasses and numpy values become plain values)."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return plain(dataclasses.asdict(value))
+    if isinstance(value, dict):
+        return {str(k): plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def write_json(path: str | Path, data: Any) -> None:
+    """``data`` (made :func:`plain`) as indented JSON at ``path``."""
+    with open(path, "w") as f:
+        json.dump(plain(data), f, indent=2)
 
 
 def metadata_path(model_path: str | Path) -> Path:
@@ -60,7 +84,7 @@ def load_agent(path: str | Path, name: str | None = None) -> tuple[AgentPolicy, 
         model = cls.load(str(z), device="cpu")
     except Exception as exc:  # a corrupt or foreign zip
         raise ConfigError(f"cannot load {z} as a {data['algo']} model: {exc}") from None
-    direction = data.get("direction") or DIRECTIONS.get(data["env_id"], "full")
+    direction = data.get("direction") or ENV_IDS.get(data["env_id"], "full")
     policy = AgentPolicy(model, action_repeat=int(data.get("action_repeat", 1)), residual=data.get("residual"),
                          residual_scale=data.get("residual_scale", 0.0), direction=direction,
                          name=name or data.get("label") or z.stem)

@@ -109,11 +109,32 @@ def test_wrapper_reward_is_the_native_repeat_reward():
         assert r_agent == pytest.approx(np.mean(rewards), rel=1e-12)
 
 
+def test_wrapper_termination_penalty_counts_agent_steps():
+    """On an end stop the wrapper adds -ceil(remaining periods / action_repeat), as the env's own
+    action_repeat: a saturating residual holds action (1, -1) like the native env (measured: both
+    hit the end stop at agent step 862 with reward -571.27)."""
+    env = ResidualWrapper(gym.make(POS), "conservative", [2.0, 2.0], action_repeat=4)
+    native = gym.make(POS, action_repeat=4)
+    env.reset(seed=0)
+    native.reset(seed=0)
+    action = np.array([1.0, -1.0], np.float32)
+    for n in range(1, 10_000):
+        _, r_wrapped, term_wrapped, trunc_wrapped, _ = env.step(action)
+        _, r_native, term_native, trunc_native, info = native.step(action)
+        assert (term_wrapped, trunc_wrapped) == (term_native, trunc_native), n
+        if term_native or trunc_native:
+            break
+    assert term_native and info["termination_reason"] == "end_stop"
+    assert r_native < -100  # the penalty dominates: hundreds of agent steps were left
+    assert r_wrapped == pytest.approx(r_native, rel=1e-9)
+
+
 def _run(*args, timeout=240):
     return subprocess.run([sys.executable, str(ROOT / "train.py"), *args], cwd=ROOT, capture_output=True,
                           text=True, timeout=timeout)
 
 
+@pytest.mark.slow
 def test_short_training_run_writes_everything_and_evaluates(tmp_path):
     """A real (short) training run: outputs beside the model, then --evaluate rebuilds the residual policy."""
     out = tmp_path / "run"
@@ -142,6 +163,7 @@ def test_short_training_run_writes_everything_and_evaluates(tmp_path):
     assert again["rms_velocity_error_mm_s"] == pytest.approx(first["rms_velocity_error_mm_s"], rel=1e-6)
 
 
+@pytest.mark.slow
 def test_shipped_agents_evaluate():
     """Each shipped agent loads from its zip alone; one is evaluated and matches its json figures."""
     zips = shipped_agents()
@@ -190,6 +212,7 @@ def test_unknown_algo_exits_2():
     assert proc.returncode == 2 and "invalid choice" in proc.stderr and "Traceback" not in proc.stderr
 
 
+@pytest.mark.training
 @pytest.mark.slow
 def test_default_job_beats_the_conservative_baseline(tmp_path):
     """``python train.py`` (the main job) within 15 minutes, beating conservative on its env."""
