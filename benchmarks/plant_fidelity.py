@@ -17,6 +17,7 @@ import numpy as np
 
 from svdp_gym import analysis as an
 from svdp_gym import plant as pl
+from svdp_gym.constants import CONTROL_PERIOD_S
 from svdp_gym.tables import interp1
 
 RPM = 2.0 * math.pi / 60.0
@@ -40,7 +41,7 @@ def step_test_accuracy(model: pl.PlantModel, substeps: int) -> None:
                     (duration, np.array([speed_rpm * RPM, 0.0, 0.0]))]
         start = pl.rest_state(x0, model)
         _, reference = an.reference_open_loop(start, segments, model)
-        inputs = np.concatenate([np.tile(u, (int(round(d / pl.CONTROL_PERIOD_S)), 1)) for d, u in segments])
+        inputs = np.concatenate([np.tile(u, (int(round(d / CONTROL_PERIOD_S)), 1)) for d, u in segments])
         fast = pl.simulate(start, inputs, model, substeps)
         peak = np.max(np.abs(reference[:, pl.X_VEL]))
         dv = np.sqrt(np.mean((fast[:, pl.X_VEL] - reference[:, pl.X_VEL]) ** 2)) / peak * 100

@@ -6,7 +6,7 @@ piston-side valve sits near 0.3 with some activity during the negative stroke (p
 control) and is closed otherwise. Timed three ways, each after a warm-up (numba compile
 time excluded), best of ``--repeats``:
 
-- ``plant.simulate``: the whole sequence inside the numba loop (``run_open_loop``);
+- ``plant.simulate``: the whole sequence inside the numba loop (``integrator.run_open_loop``);
 - ``SvdpPlant.step``: one Python call per period, with input validation and clipping report;
 - ``SvdpPlant.advance_period``: one Python call per period, no checks (the env's hot path).
 

@@ -18,22 +18,22 @@ import numpy as np
 from scipy import optimize, signal
 from scipy.integrate import solve_ivp
 
-from svdp_gym import plant as pl
+from svdp_gym import model as md
+from svdp_gym.constants import CONTROL_PERIOD_S
 from svdp_gym.parameters import SvdpParameters
-
-_STATE_SCALE = pl._JACOBIAN_SCALE
+from svdp_gym.plant import rest_state, simulate
 
 
 def reference_open_loop(x0: np.ndarray, segments: list[tuple[float, np.ndarray]],
-                        model: pl.PlantModel | SvdpParameters | None = None, rtol: float = 1e-8,
+                        model: md.PlantModel | SvdpParameters | None = None, rtol: float = 1e-8,
                         method: str = "Radau") -> tuple[np.ndarray, np.ndarray]:
     """Integrate piecewise-constant inputs ``[(duration_s, u), ...]`` with a stiff scipy solver.
 
     Returns (time_s, states) sampled every 1 ms after t = 0 (row k is the state at (k+1) ms),
-    aligned with :func:`svdp_gym.plant.run_open_loop`.
+    aligned with :func:`svdp_gym.plant.simulate`.
     """
-    m = pl._model(model)
-    alg = np.empty(pl.N_ALGEBRAIC)
+    m = md.as_model(model)
+    alg = np.empty(md.N_ALGEBRAIC)
 
     def jac(u):
         def jacobian(t, x):
@@ -45,16 +45,16 @@ def reference_open_loop(x0: np.ndarray, segments: list[tuple[float, np.ndarray]]
     t0 = 0.0
     for duration, u in segments:
         u = np.asarray(u, dtype=np.float64)
-        n = int(round(duration / pl.CONTROL_PERIOD_S))
-        t_eval = t0 + pl.CONTROL_PERIOD_S * np.arange(1, n + 1)
+        n = int(round(duration / CONTROL_PERIOD_S))
+        t_eval = t0 + CONTROL_PERIOD_S * np.arange(1, n + 1)
 
         def f(t, y, u=u):
-            dx = np.empty(pl.N_STATES)
-            pl.rhs_into(y, u, m.vector, m.arrays, alg, dx)
+            dx = np.empty(md.N_STATES)
+            md.rhs_into(y, u, m.vector, m.arrays, alg, dx)
             return dx
 
         sol = solve_ivp(f, (t0, t_eval[-1]), x, method=method, t_eval=t_eval, rtol=rtol,
-                        atol=_STATE_SCALE * rtol, jac=jac(u))
+                        atol=md.STATE_SCALE * rtol, jac=jac(u))
         if not sol.success:
             raise RuntimeError(f"reference solver failed: {sol.message}")
         times.append(sol.t)
@@ -64,36 +64,36 @@ def reference_open_loop(x0: np.ndarray, segments: list[tuple[float, np.ndarray]]
     return np.concatenate(times), np.concatenate(states)
 
 
-def state_jacobian(x: np.ndarray, u: np.ndarray, model: pl.PlantModel | SvdpParameters | None = None,
+def state_jacobian(x: np.ndarray, u: np.ndarray, model: md.PlantModel | SvdpParameters | None = None,
                    frozen_algebraic: tuple[int, ...] = ()) -> np.ndarray:
     """d f / d x by central differences; entries of ``frozen_algebraic`` are held at their
     value at ``x`` (a component treated as inactive or constant in the linear model)."""
-    return _jacobian(x, u, pl._model(model), frozen_algebraic, wrt="state")
+    return _jacobian(x, u, md.as_model(model), frozen_algebraic, wrt="state")
 
 
-def input_jacobian(x: np.ndarray, u: np.ndarray, model: pl.PlantModel | SvdpParameters | None = None,
+def input_jacobian(x: np.ndarray, u: np.ndarray, model: md.PlantModel | SvdpParameters | None = None,
                    frozen_algebraic: tuple[int, ...] = ()) -> np.ndarray:
     """d f / d u by central differences."""
-    return _jacobian(x, u, pl._model(model), frozen_algebraic, wrt="input")
+    return _jacobian(x, u, md.as_model(model), frozen_algebraic, wrt="input")
 
 
 def _jacobian(x, u, m, frozen, wrt):
     x = np.asarray(x, dtype=np.float64)
     u = np.asarray(u, dtype=np.float64)
-    alg0 = np.empty(pl.N_ALGEBRAIC)
-    pl.algebraic_into(x, u, m.vector, m.arrays, alg0)
+    alg0 = np.empty(md.N_ALGEBRAIC)
+    md.algebraic_into(x, u, m.vector, m.arrays, alg0)
     frozen = np.asarray(frozen, dtype=np.int64)
 
     def f(xv, uv):
-        alg = np.empty(pl.N_ALGEBRAIC)
-        pl.algebraic_into(xv, uv, m.vector, m.arrays, alg)
+        alg = np.empty(md.N_ALGEBRAIC)
+        md.algebraic_into(xv, uv, m.vector, m.arrays, alg)
         alg[frozen] = alg0[frozen]
-        dx = np.empty(pl.N_STATES)
-        pl.derivative_into(xv, uv, m.vector, alg, dx)
+        dx = np.empty(md.N_STATES)
+        md.derivative_into(xv, uv, m.vector, alg, dx)
         return dx
 
-    base, scale = (x, _STATE_SCALE) if wrt == "state" else (u, np.array([10.0, 1e-2, 1e-2]))
-    out = np.empty((pl.N_STATES, base.size))
+    base, scale = (x, md.STATE_SCALE) if wrt == "state" else (u, np.array([10.0, 1e-2, 1e-2]))
+    out = np.empty((md.N_STATES, base.size))
     for j in range(base.size):
         step = 1e-6 * max(abs(base[j]), scale[j])
         hi, lo = base.copy(), base.copy()
@@ -115,35 +115,35 @@ class OperatingPoint:
 
     @property
     def p_piston_bar(self) -> float:
-        return float(self.state[pl.X_PP] / 1e5)
+        return float(self.state[md.X_PP] / 1e5)
 
     @property
     def p_rod_bar(self) -> float:
-        return float(self.state[pl.X_PR] / 1e5)
+        return float(self.state[md.X_PR] / 1e5)
 
     @property
     def piston_velocity_m_s(self) -> float:
-        return float(self.state[pl.X_VEL])
+        return float(self.state[md.X_VEL])
 
     @property
     def spool_piston(self) -> float:
-        return float(self.state[pl.X_SPP])
+        return float(self.state[md.X_SPP])
 
 
-_FREE = np.array([i for i in range(pl.N_STATES) if i != pl.X_POS])
+_FREE = np.array([i for i in range(md.N_STATES) if i != md.X_POS])
 
 
 def _frozen_position_residual(free, position, u, m):
-    x = np.empty(pl.N_STATES)
-    x[pl.X_POS] = position
-    x[_FREE] = free * _STATE_SCALE[_FREE]
-    dx = np.empty(pl.N_STATES)
-    pl.rhs_into(x, u, m.vector, m.arrays, np.empty(pl.N_ALGEBRAIC), dx)
-    return dx[_FREE] / _STATE_SCALE[_FREE]
+    x = np.empty(md.N_STATES)
+    x[md.X_POS] = position
+    x[_FREE] = free * md.STATE_SCALE[_FREE]
+    dx = np.empty(md.N_STATES)
+    md.rhs_into(x, u, m.vector, m.arrays, np.empty(md.N_ALGEBRAIC), dx)
+    return dx[_FREE] / md.STATE_SCALE[_FREE]
 
 
 def steady_state(position_m: float, servo_speed_rad_s: float, spool_piston: float = 0.0,
-                 spool_rod: float = 0.0, model: pl.PlantModel | SvdpParameters | None = None,
+                 spool_rod: float = 0.0, model: md.PlantModel | SvdpParameters | None = None,
                  settle_s: float = 60.0, initial: np.ndarray | None = None) -> OperatingPoint:
     """Steady state at a frozen piston position for constant inputs.
 
@@ -151,37 +151,37 @@ def steady_state(position_m: float, servo_speed_rad_s: float, spool_piston: floa
     pole of the pressures is slow, about 0.03-0.2 rad/s, chapter 5), then polishes with a
     Newton-type root finder on the same right-hand side.
     """
-    m = pl._model(model)
+    m = md.as_model(model)
     u = np.array([servo_speed_rad_s, spool_piston, spool_rod], dtype=np.float64)
-    x = pl.rest_state(position_m, m) if initial is None else np.array(initial, dtype=np.float64)
-    x[pl.X_POS] = position_m
-    x[pl.X_W] = servo_speed_rad_s
-    x[pl.X_WD] = 0.0
-    x[pl.X_SPP] = spool_piston
-    x[pl.X_SPR] = spool_rod
+    x = rest_state(position_m, m) if initial is None else np.array(initial, dtype=np.float64)
+    x[md.X_POS] = position_m
+    x[md.X_W] = servo_speed_rad_s
+    x[md.X_WD] = 0.0
+    x[md.X_SPP] = spool_piston
+    x[md.X_SPR] = spool_rod
     chunk = np.tile(u, (100, 1))
-    for _ in range(int(math.ceil(settle_s / (len(chunk) * pl.CONTROL_PERIOD_S)))):
-        x = pl.simulate(x, chunk, m)[-1]
+    for _ in range(int(math.ceil(settle_s / (len(chunk) * CONTROL_PERIOD_S)))):
+        x = simulate(x, chunk, m)[-1]
         if not np.all(np.isfinite(x)):
             raise RuntimeError("plant state stopped being finite while settling")
-        x[pl.X_POS] = position_m
-    sol = optimize.root(_frozen_position_residual, x[_FREE] / _STATE_SCALE[_FREE],
+        x[md.X_POS] = position_m
+    sol = optimize.root(_frozen_position_residual, x[_FREE] / md.STATE_SCALE[_FREE],
                         args=(position_m, u, m), method="hybr", tol=1e-12)
     if sol.success and np.all(np.isfinite(sol.x)):
-        x[_FREE] = sol.x * _STATE_SCALE[_FREE]
+        x[_FREE] = sol.x * md.STATE_SCALE[_FREE]
     return OperatingPoint(state=x, inputs=u)
 
 
 def pressure_controlled_steady_state(position_m: float, servo_speed_rad_s: float, p_piston_pa: float = 25e5,
-                                     model: pl.PlantModel | SvdpParameters | None = None) -> OperatingPoint:
+                                     model: md.PlantModel | SvdpParameters | None = None) -> OperatingPoint:
     """Steady state with the piston-side valve opening that holds ``p_piston_pa`` (table 5.1 +).
 
     Raises ValueError if even the closed valve leaves p_p below the target (omega > 0:
     the pressure cannot be raised by the valve, section 3.2).
     """
-    m = pl._model(model)
+    m = md.as_model(model)
     closed = steady_state(position_m, servo_speed_rad_s, 0.0, model=m)
-    if closed.state[pl.X_PP] < p_piston_pa:
+    if closed.state[md.X_PP] < p_piston_pa:
         raise ValueError(f"p_piston_pa={p_piston_pa} is out of reach: with the valve closed p_p settles at "
                          f"{closed.p_piston_bar:.2f} bar")
     cache = {}
@@ -189,19 +189,19 @@ def pressure_controlled_steady_state(position_m: float, servo_speed_rad_s: float
     def error(spool):
         op = steady_state(position_m, servo_speed_rad_s, spool, model=m, settle_s=20.0, initial=closed.state)
         cache[spool] = op
-        return op.state[pl.X_PP] - p_piston_pa
+        return op.state[md.X_PP] - p_piston_pa
 
     spool = optimize.brentq(error, 0.0, 1.0, xtol=1e-5)
     return cache.get(spool) or steady_state(position_m, servo_speed_rad_s, spool, model=m, initial=closed.state)
 
 
 def steady_state_at_velocity(position_m: float, velocity_m_s: float,
-                             model: pl.PlantModel | SvdpParameters | None = None,
+                             model: md.PlantModel | SvdpParameters | None = None,
                              settle_s: float = 20.0) -> OperatingPoint:
     """Steady state with the servo speed solved so the piston moves at ``velocity_m_s``
     (valves closed). A tiny velocity in the direction the load pushes gives the "0 mm/s"
     holding state of table 5.1: the pumps just replace the leakage of the loaded chamber."""
-    m = pl._model(model)
+    m = md.as_model(model)
     limit = m.params.servo_speed_limit_rad_s
     cache = {}
 
@@ -214,10 +214,10 @@ def steady_state_at_velocity(position_m: float, velocity_m_s: float,
     return cache.get(speed) or steady_state(position_m, speed, model=m, settle_s=settle_s)
 
 
-THESIS_STATES = (pl.X_VEL, pl.X_PP, pl.X_PR, pl.X_W, pl.X_WD, pl.X_SPP)
+THESIS_STATES = (md.X_VEL, md.X_PP, md.X_PR, md.X_W, md.X_WD, md.X_SPP)
 """State vector of eq. (5.16): piston velocity, p_p, p_r, omega_m, d omega_m/dt, x_pV."""
-THESIS_FROZEN = (pl.A_QP1, pl.A_QR1, pl.A_QP2, pl.A_QR2, pl.A_QP3, pl.A_QR3, pl.A_QP4, pl.A_QR4,
-                 pl.A_QP1S, pl.A_QR1S, pl.A_QP4S, pl.A_QR4S, pl.A_MEQ, pl.A_FG)
+THESIS_FROZEN = (md.A_QP1, md.A_QR1, md.A_QP2, md.A_QR2, md.A_QP3, md.A_QR3, md.A_QP4, md.A_QR4,
+                 md.A_QP1S, md.A_QR1S, md.A_QP4S, md.A_QR4S, md.A_MEQ, md.A_FG)
 """Chapter 5's simplifications: relief and check valves inactive, M_eq and F_g constant."""
 
 
@@ -262,7 +262,7 @@ class LinearModel:
 PUMP_SLOPES = ("signed", "speed_magnitude")
 
 
-def linearize(op: OperatingPoint, model: pl.PlantModel | SvdpParameters | None = None,
+def linearize(op: OperatingPoint, model: md.PlantModel | SvdpParameters | None = None,
               assumptions: str = "thesis", spool_for_gain: float | None = None,
               pump_slope: str = "signed") -> LinearModel:
     """Linear model of chapter 5 at ``op`` from the numeric Jacobian of the plant's rhs.
@@ -278,7 +278,7 @@ def linearize(op: OperatingPoint, model: pl.PlantModel | SvdpParameters | None =
     """
     if pump_slope not in PUMP_SLOPES:
         raise ValueError(f"pump_slope must be one of {PUMP_SLOPES}, got {pump_slope!r}")
-    m = pl._model(model)
+    m = md.as_model(model)
     if assumptions == "thesis":
         states, frozen = THESIS_STATES, THESIS_FROZEN
     elif assumptions == "full":
@@ -287,39 +287,39 @@ def linearize(op: OperatingPoint, model: pl.PlantModel | SvdpParameters | None =
         raise ValueError(f"assumptions must be 'thesis' or 'full', got {assumptions!r}")
     x = op.state.copy()
     if spool_for_gain is not None:
-        x[pl.X_SPP] = spool_for_gain
+        x[md.X_SPP] = spool_for_gain
     u = op.inputs.copy()
-    u[1] = x[pl.X_SPP]
+    u[1] = x[md.X_SPP]
     a_full = state_jacobian(x, u, m, frozen)
     b_full = input_jacobian(x, u, m, frozen)
-    if pump_slope == "speed_magnitude" and x[pl.X_W] < 0.0:
+    if pump_slope == "speed_magnitude" and x[md.X_W] < 0.0:
         _flip_pump_pressure_slopes(a_full, x, u, m)
     idx = list(states)
     a = a_full[np.ix_(idx, idx)]
     b = b_full[np.ix_(idx, [0, 1])]
     c = np.zeros((2, len(idx)))
-    c[0, idx.index(pl.X_VEL)] = 1.0
-    c[1, idx.index(pl.X_PP)] = 1.0
-    return LinearModel(A=a, B=b, C=c, state_names=tuple(pl.STATE_NAMES[i] for i in idx))
+    c[0, idx.index(md.X_VEL)] = 1.0
+    c[1, idx.index(md.X_PP)] = 1.0
+    return LinearModel(A=a, B=b, C=c, state_names=tuple(md.STATE_NAMES[i] for i in idx))
 
 
-def _flip_pump_pressure_slopes(jac: np.ndarray, x: np.ndarray, u: np.ndarray, m: pl.PlantModel) -> None:
+def _flip_pump_pressure_slopes(jac: np.ndarray, x: np.ndarray, u: np.ndarray, m: md.PlantModel) -> None:
     """Reverse the sign of d(pump flow)/d(chamber pressure) in the chamber rows of ``jac``."""
-    alg = np.empty(pl.N_ALGEBRAIC)
-    pl.algebraic_into(x, u, m.vector, m.arrays, alg)
+    alg = np.empty(md.N_ALGEBRAIC)
+    md.algebraic_into(x, u, m.vector, m.arrays, alg)
     p = m.params
-    position = min(max(x[pl.X_POS], 0.0), p.stroke_m)
+    position = min(max(x[md.X_POS], 0.0), p.stroke_m)
     volume_p = p.piston_area_m2 * position + p.line_volume_piston_m3
     volume_r = p.rod_area_m2 * (p.stroke_m - position) + p.line_volume_rod_m3
-    for state, flow, sign, beta, volume in ((pl.X_PP, pl.A_QPP, 1.0, alg[pl.A_BP], volume_p),
-                                           (pl.X_PR, pl.A_QRP, -1.0, alg[pl.A_BR], volume_r)):
+    for state, flow, sign, beta, volume in ((md.X_PP, md.A_QPP, 1.0, alg[md.A_BP], volume_p),
+                                           (md.X_PR, md.A_QRP, -1.0, alg[md.A_BR], volume_r)):
         step = 1e-6 * max(abs(x[state]), 1e5)
         hi, lo = x.copy(), x.copy()
         hi[state] += step
         lo[state] -= step
-        alg_hi, alg_lo = np.empty(pl.N_ALGEBRAIC), np.empty(pl.N_ALGEBRAIC)
-        pl.algebraic_into(hi, u, m.vector, m.arrays, alg_hi)
-        pl.algebraic_into(lo, u, m.vector, m.arrays, alg_lo)
+        alg_hi, alg_lo = np.empty(md.N_ALGEBRAIC), np.empty(md.N_ALGEBRAIC)
+        md.algebraic_into(hi, u, m.vector, m.arrays, alg_hi)
+        md.algebraic_into(lo, u, m.vector, m.arrays, alg_lo)
         slope = (alg_hi[flow] - alg_lo[flow]) / (2 * step)
         jac[state, state] -= 2.0 * sign * beta / volume * slope
 

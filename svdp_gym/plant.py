@@ -31,9 +31,6 @@ from svdp_gym.model import (  # noqa: F401 (re-exported)
 from svdp_gym.parameters import SvdpParameters
 from svdp_gym.tables import LookupTables
 
-_JACOBIAN_SCALE = STATE_SCALE
-_model = as_model
-
 
 def _check_substeps(substeps: int) -> int:
     if not isinstance(substeps, (int, np.integer)) or isinstance(substeps, bool) or not 1 <= substeps <= 1000:

@@ -1,10 +1,15 @@
-"""Steady states (table 5.1) and linear models (eq. 5.26, 5.27) from the plant's right-hand side."""
+"""Steady states (table 5.1) and linear models (eq. 5.26, 5.27) from the plant's right-hand side.
+
+Measured figures are the ones ``python benchmarks/plant_fidelity.py`` prints; each bound states
+its margin over them.
+"""
 import math
 
 import numpy as np
 import pytest
 
 from svdp_gym import analysis as an
+from svdp_gym import model as md
 from svdp_gym import plant as pl
 from svdp_gym.tables import interp1
 
@@ -17,9 +22,12 @@ TABLE_ZERO = {0.100: (5.1, 2.5), 0.375: (3.2, 2.5), 0.650: (2.5, 5.5)}
 TABLE_PLUS_2500 = {0.100: (8.9, 2.5), 0.375: (6.9, 2.5), 0.650: (4.7, 2.5)}
 
 
+TABLE_TOLERANCE_BAR = 0.3
+"""The model meets every pressure of table 5.1 within 0.09 bar (measured); bound 0.3 bar."""
+
+
 def close_enough(measured_bar: float, thesis_bar: float) -> bool:
-    """The issue's tolerance: within 2 bar or 10 %, whichever is larger."""
-    return abs(measured_bar - thesis_bar) <= max(2.0, 0.1 * abs(thesis_bar))
+    return abs(measured_bar - thesis_bar) <= TABLE_TOLERANCE_BAR
 
 
 @pytest.fixture(scope="module")
@@ -39,6 +47,8 @@ def op_minus(model):
 
 @pytest.mark.parametrize("position", POSITIONS)
 def test_table_5_1_plus_2500_rpm(model, position):
+    # Measured p_p 8.82 / 6.88 / 4.70 bar, p_r 2.58 bar; velocity 1.7-2.0 % below the
+    # table's 187.5 mm/s (bound 3 %).
     op = an.steady_state(position, 2500 * RPM, model=model)
     p_p, p_r = TABLE_PLUS_2500[position]
     assert close_enough(op.p_piston_bar, p_p), op.p_piston_bar
@@ -46,25 +56,29 @@ def test_table_5_1_plus_2500_rpm(model, position):
     assert op.piston_velocity_m_s == pytest.approx(0.1875, rel=0.03)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("position", POSITIONS)
 def test_table_5_1_minus_2500_rpm_pressure_controlled(model, position):
+    # Measured p_r 55.70 / 59.59 / 63.93 bar with the valve at 28.2 / 27.9 / 27.5 %.
     op = an.pressure_controlled_steady_state(position, -2500 * RPM, 25e5, model=model)
     p_p, p_r = TABLE_MINUS_2500[position]
     assert op.p_piston_bar == pytest.approx(p_p, abs=0.01)
     assert close_enough(op.p_rod_bar, p_r), op.p_rod_bar
     assert 0.2 < op.spool_piston < 0.4  # section 5.2: about 30 % opening
-    assert np.all(np.abs(pl.rhs(0.0, op.state, op.inputs, model)[1:]) / pl._JACOBIAN_SCALE[1:] < 1e-3)
+    assert np.all(np.abs(pl.rhs(0.0, op.state, op.inputs, model)[1:]) / md.STATE_SCALE[1:] < 1e-3)
 
 
 @pytest.mark.parametrize("position", POSITIONS)
 def test_table_5_1_holding_state(model, position):
     """0 mm/s: the pumps only replace leakage, moving 0.1 mm/s the way the load pushes."""
+    # Measured p_p / p_r 5.16 / 2.50, 3.21 / 2.50, 2.50 / 5.59 bar at servo speeds of 4.0, 3.0
+    # and -1.9 rpm (bound 10 rpm).
     gravity = interp1(model.tables.position_grid_m, model.tables.gravity_force_n, position)
     op = an.steady_state_at_velocity(position, math.copysign(1e-4, gravity), model=model)
     p_p, p_r = TABLE_ZERO[position]
     assert close_enough(op.p_piston_bar, p_p), op.p_piston_bar
     assert close_enough(op.p_rod_bar, p_r), op.p_rod_bar
-    assert abs(op.state[pl.X_W]) < 20 * RPM
+    assert abs(op.state[pl.X_W]) < 10 * RPM
 
 
 def test_positive_rotation_cannot_be_pressure_controlled(model):
@@ -73,24 +87,27 @@ def test_positive_rotation_cannot_be_pressure_controlled(model):
 
 
 def test_maximum_combined_load(model):
-    """Section 3.2: at x = 0 and full positive speed the load is ~6.4 kN, p_p - alpha p_r ~ 10.5 bar."""
+    """Section 3.2: at x = 0 and full positive speed (225 mm/s) the load is ~6.4 kN,
+    p_p - alpha p_r ~ 10.5 bar. Measured 10.25 bar and 220.4 mm/s."""
     op = an.steady_state(0.0, 3000 * RPM, model=model)
     assert op.p_piston_bar - 0.5 * op.p_rod_bar == pytest.approx(10.5, abs=0.5)
     assert op.piston_velocity_m_s == pytest.approx(0.225, rel=0.05)
 
 
 def test_g_plus_matches_eq_5_26(model, op_plus):
+    # Measured against eq. (5.26): omega_n +0.6 %, zeta +4.3 %, DC gain +1.5 %, numerator +2.7 %.
     simple = an.linearize(op_plus, model).simplified()
     wn, zeta = simple.hydromechanical_mode()
-    assert wn == pytest.approx(math.sqrt(2569), rel=0.10)  # 8.07 Hz
+    assert wn == pytest.approx(math.sqrt(2569), rel=0.02)  # 8.07 Hz
     assert zeta == pytest.approx(0.11, rel=0.10)
-    assert simple.dc_gain()[0, 0] == pytest.approx(707.16e-6, rel=0.10)  # m/rad
+    assert simple.dc_gain()[0, 0] == pytest.approx(707.16e-6, rel=0.05)  # m/rad
     num, den = simple.transfer_function(0, 0)
     # 1.8 / (s^2 + 11.4 s + 2569): leading numerator coefficient over the monic denominator
-    assert num[-2] / den[0] == pytest.approx(1.8, rel=0.10)
+    assert num[-2] / den[0] == pytest.approx(1.8, rel=0.05)
 
 
 def test_g_plus_with_servo_matches_eq_5_24(model, op_plus):
+    # Measured: omega_n^2 +1.2 %, 2 zeta omega_n +0.005 %.
     full = an.linearize(op_plus, model)
     poles = np.linalg.eigvals(full.A)
     servo = poles[np.argmax(np.abs(poles))]
@@ -121,36 +138,46 @@ def g_minus_signed(model, op_minus):
     return an.linearize(op_minus, model, spool_for_gain=0.35).simplified()
 
 
+THESIS_G_MINUS_DC = np.array([[0.75e-3, 134.4e-3], [-26.31e3, -135.27e6]])
+"""DC gains of eq. (5.27): [[G11 m/s per rad/s, G12 m/s], [G21 Pa per rad/s, G22 Pa]]."""
+
+
 def test_g_minus_matches_eq_5_27_with_the_thesis_pump_slope(g_minus_thesis):
+    # Measured against eq. (5.27): omega_n 84.29 rad/s (+0.1 %), zeta 0.1376 (-0.3 %); DC gains
+    # G11 +0.5 %, G12 -19.5 %, G21 +1.1 %, G22 -5.9 %; zeros G12 +0.366, G21 +4.023;
+    # RGA 1.031; G22 zeros s^2 + 22.4 s + 3071 (+0.5 %, +0.3 %).
     wn, zeta = g_minus_thesis.hydromechanical_mode()
-    assert wn == pytest.approx(84.2, rel=0.10)
-    assert zeta == pytest.approx(0.138, rel=0.10)
+    assert wn == pytest.approx(84.2, rel=0.02)
+    assert zeta == pytest.approx(0.138, rel=0.05)
     dc = g_minus_thesis.dc_gain()
-    thesis = np.array([[0.75e-3, 134.4e-3], [-26.31e3, -135.27e6]])
-    assert np.all(np.sign(dc) == np.sign(thesis))
-    assert np.all(np.abs(np.log10(np.abs(dc / thesis))) < 0.5)  # same order of magnitude
+    ratio = dc / THESIS_G_MINUS_DC
+    # G11, G21, G22 within 10 %; G12 is 19.5 % low together with its slow zero (+0.366 against
+    # +0.43), bound 25 %.
+    assert np.all(np.abs(ratio[[0, 1, 1], [0, 0, 1]] - 1.0) < 0.10), ratio
+    assert abs(ratio[0, 1] - 1.0) < 0.25, ratio
     zeros_12 = g_minus_thesis.zeros(0, 1)
     zeros_21 = g_minus_thesis.zeros(1, 0)
-    assert np.any(np.isclose(zeros_12, 0.43, atol=0.15))
-    assert np.any(np.isclose(zeros_21, 4.1, atol=0.5))
+    assert np.any(np.isclose(zeros_12, 0.43, atol=0.1))
+    assert np.any(np.isclose(zeros_21, 4.1, atol=0.25))
     rga = an.relative_gain_array(dc)
-    assert 0.9 <= rga[0, 0] <= 1.2 and 0.9 <= rga[1, 1] <= 1.2
-    assert rga[0, 0] > 1.0  # 1.036 in the thesis
+    assert rga[0, 0] == pytest.approx(1.036, abs=0.015)
     # G22 zeros s^2 + 22.3 s + 3062
     z22 = g_minus_thesis.zeros(1, 1)
-    assert np.prod(z22).real == pytest.approx(3062, rel=0.05)
-    assert -np.sum(z22).real == pytest.approx(22.3, rel=0.05)
+    assert np.prod(z22).real == pytest.approx(3062, rel=0.02)
+    assert -np.sum(z22).real == pytest.approx(22.3, rel=0.02)
 
 
 def test_g_minus_with_the_signed_pump_slope(g_minus_signed, model, op_minus):
     """The physically signed derivative keeps everything but G12's zero, which then sits at
-    -K_rleak beta_r / V_r < 0 (left half plane) and flips G12's DC gain."""
+    -K_rleak beta_r / V_r < 0 (left half plane) and flips G12's DC gain.
+
+    Measured: omega_n 84.25 rad/s, zeta 0.1360 (-1.4 %), G21 zero +3.26, G12 zero -0.500,
+    RGA 0.965."""
     wn, zeta = g_minus_signed.hydromechanical_mode()
-    assert wn == pytest.approx(84.2, rel=0.10)
-    assert zeta == pytest.approx(0.138, rel=0.10)
+    assert wn == pytest.approx(84.2, rel=0.02)
+    assert zeta == pytest.approx(0.138, rel=0.05)
     dc = g_minus_signed.dc_gain()
-    assert dc[0, 0] > 0 and dc[1, 0] < 0 and dc[1, 1] < 0
-    assert dc[0, 1] < 0
+    assert np.all(np.sign(dc) == np.sign(THESIS_G_MINUS_DC) * np.array([[1, -1], [1, 1]]))
     assert np.any(np.isclose(g_minus_signed.zeros(1, 0), 4.1, atol=1.0))
     zero_12 = g_minus_signed.zeros(0, 1)
     slow = zero_12[np.argmin(np.abs(zero_12))]
@@ -158,7 +185,7 @@ def test_g_minus_with_the_signed_pump_slope(g_minus_signed, model, op_minus):
     assert slow.real == pytest.approx(a_rr, rel=1e-3)
     assert slow.real < 0
     rga = an.relative_gain_array(dc)
-    assert 0.9 <= rga[0, 0] <= 1.2
+    assert rga[0, 0] == pytest.approx(0.965, abs=0.015)
 
 
 def test_linearize_rejects_unknown_options(model, op_plus):

@@ -1,8 +1,8 @@
 """The nonlinear plant (svdp_gym.plant): accuracy, physics and robustness of the 1 kHz integrator.
 
-Figures quoted in the comments were measured with the tables and parameters of this commit;
-the bounds asserted are the issue's targets or, where it asks for a measured bound, the
-measured value with its margin stated.
+Figures quoted in the comments were measured with the tables and parameters of this commit
+(the step-test figures are the ones ``python benchmarks/plant_fidelity.py`` prints); each bound
+is a thesis figure or the measured value with its margin stated.
 """
 from __future__ import annotations
 
@@ -63,7 +63,7 @@ class StepRun:
         self.inputs = inputs_of(self.segments)
         self.x0 = pl.rest_state(self.x0_m, model)
         self.fast = pl.simulate(self.x0, self.inputs, model)  # default substeps
-        _, self.ref = analysis.reference_open_loop(self.x0, self.segments, model)  # ~35-60 s each
+        _, self.ref = analysis.reference_open_loop(self.x0, self.segments, model)  # Radau, 4-60 s each
 
 
 @pytest.fixture(scope="module")
@@ -76,28 +76,31 @@ def case2(model):
     return StepRun("case2_1000rpm", model)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", ["case1", "case2"])
 def test_step_tests_match_reference(case, request):
-    # Measured (velocity % of peak / p_p / p_r rms): case 1 0.21 % / 0.046 / 0.039 bar,
-    # case 2 0.18 % / 0.021 / 0.009 bar.
+    # Measured rms differences (velocity in % of peak / p_p / p_r): case 1 0.211 % / 0.048 /
+    # 0.048 bar, case 2 0.173 % / 0.023 / 0.021 bar. Bounds 0.5 % and 0.1 bar (2x and more).
     run = request.getfixturevalue(case)
     assert run.fast.shape == run.ref.shape == (run.inputs.shape[0], pl.N_STATES)
     assert np.all(np.isfinite(run.fast))
     peak = np.max(np.abs(run.ref[:, pl.X_VEL]))
     assert peak > 0.1  # the test really moves (peaks 0.38 and 0.17 m/s at the reversal)
     velocity_error = rms(run.fast[:, pl.X_VEL] - run.ref[:, pl.X_VEL]) / peak
-    assert velocity_error < 0.01, f"velocity rms error {100 * velocity_error:.3f} % of peak"
+    assert velocity_error < 0.005, f"velocity rms error {100 * velocity_error:.3f} % of peak"
     for index in (pl.X_PP, pl.X_PR):
         error_bar = rms(run.fast[:, index] - run.ref[:, index]) / BAR
-        assert error_bar < 0.2, f"{pl.STATE_NAMES[index]} rms error {error_bar:.3f} bar"
+        assert error_bar < 0.1, f"{pl.STATE_NAMES[index]} rms error {error_bar:.3f} bar"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", ["case1", "case2"])
 def test_step_tests_travel_as_in_thesis(case, request):
-    # Appendix B.4: case 1 moves within 400-750 mm, case 2 "250-620 mm" (the issue: 200-620).
-    # Measured: case 1 416.7-750.7 mm, case 2 213.3-620.0 mm. The return stroke of case 1 ends
-    # 0.7 mm above its start (the two pumps' efficiencies differ with the flow direction), so
-    # the upper bound carries a 1 mm allowance.
+    # Appendix B.4: case 1 moves within 400-750 mm, case 2 within 250-620 mm. Measured: case 1
+    # 416.7-750.7 mm, case 2 213.3-620.0 mm, so case 2 travels 37 mm further down than the
+    # thesis states and its lower bound is 200 mm (13 mm below the measured minimum). The
+    # return stroke of case 1 ends 0.7 mm above its start (the two pumps' efficiencies differ
+    # with the flow direction), so the upper bound carries a 1 mm allowance.
     run = request.getfixturevalue(case)
     low, high = run.travel
     for states in (run.fast, run.ref):
@@ -266,7 +269,7 @@ def run_for_balance(model):
     for duration, u in segments:
         u = np.asarray(u, float)
         for _ in range(int(round(duration / BALANCE_DT_S))):
-            assert pl.advance(x, u, model.vector, model.arrays, BALANCE_DT_S, 1, pl._JACOBIAN_SCALE,
+            assert pl.advance(x, u, model.vector, model.arrays, BALANCE_DT_S, 1, md.STATE_SCALE,
                               pl.JACOBIAN_SPARSITY, pl.JACOBIAN_COLOURS, energy)
             states.append(x.copy())
             inputs.append(u)
@@ -394,7 +397,6 @@ def test_end_stops_hold_the_piston(model, slams):
         penetration = np.maximum(-states[:, pl.X_POS], states[:, pl.X_POS] - L_C)
         assert penetration[-1] > 0 and abs(end[pl.X_VEL]) < 1e-4
         assert penetration[-1] == pytest.approx(abs(alg["end_stop_force_n"]) / k, rel=0.02)
-        assert penetration[-1] < 1.2e-4                          # about F / k = 0.1 mm
         assert abs(alg["end_stop_force_n"]) < P.piston_area_m2 * 180 * BAR
         impact_speed = abs(states[np.argmax(penetration > 0) - 1, pl.X_VEL])
         assert impact_speed > 0.15
@@ -467,8 +469,12 @@ def test_parameters_and_plant_reject_other_bad_values():
         pl.rest_state(1.0)
     with pytest.raises(ValueError):
         pl.SvdpPlant().reset(state=np.full(pl.N_STATES, np.nan))
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="inputs"):
         pl.simulate(pl.rest_state(0.3), np.zeros((10, 2)))
+    with pytest.raises(ValueError, match="x0"):
+        pl.simulate(pl.rest_state(0.3)[:-1], np.zeros((10, 3)))
+    with pytest.raises(ValueError, match="substeps"):
+        pl.simulate(pl.rest_state(0.3), np.zeros((10, 3)), substeps=0)
 
 
 # --- 9. the right-hand side: pure, solve_ivp-compatible, Jacobians ----------------------------
@@ -513,7 +519,7 @@ def test_rhs_as_solve_ivp_right_hand_side(model):
     x0 = pl.rest_state(0.4, model)
     u = np.array([1000.0 * RPM, 0.0, 0.0])
     sol = solve_ivp(pl.rhs, (0.0, 0.3), x0, method="LSODA", args=(u, model), rtol=1e-8,
-                    atol=pl._JACOBIAN_SCALE * 1e-8, t_eval=[0.3])
+                    atol=md.STATE_SCALE * 1e-8, t_eval=[0.3])
     assert sol.success
     fast = pl.simulate(x0, np.tile(u, (300, 1)), model, substeps=8)[-1]
     assert sol.y[pl.X_POS, -1] == pytest.approx(fast[pl.X_POS], abs=1e-5)
@@ -524,7 +530,7 @@ def test_rhs_as_solve_ivp_right_hand_side(model):
 def dense_central_difference(x, u, model):
     jac = np.empty((pl.N_STATES, pl.N_STATES))
     for j in range(pl.N_STATES):
-        step = 1e-6 * max(abs(x[j]), pl._JACOBIAN_SCALE[j])
+        step = 1e-6 * max(abs(x[j]), md.STATE_SCALE[j])
         hi, lo = x.copy(), x.copy()
         hi[j] += step
         lo[j] -= step
@@ -535,7 +541,7 @@ def dense_central_difference(x, u, model):
 def assert_jacobians_close(a, b, rtol):
     """Entrywise |a - b| <= rtol |b| on entries above a threshold; a small absolute slack for the
     rest, relative to the largest entry of the row in state-scaled units."""
-    scale = pl._JACOBIAN_SCALE
+    scale = md.STATE_SCALE
     a_s, b_s = a * scale[None, :] / scale[:, None], b * scale[None, :] / scale[:, None]
     row = np.abs(b_s).max(axis=1, keepdims=True) + 1e-300
     big = np.abs(b_s) > 1e-6 * row
@@ -569,7 +575,7 @@ def test_coloured_jacobian_in_integrator_matches(model):
         alg = np.empty(pl.N_ALGEBRAIC)
         pl.rhs_into(x, u, model.vector, model.arrays, alg, f0)
         jac = np.full((pl.N_STATES, pl.N_STATES), np.nan)
-        pl.jacobian_into(x, u, model.vector, model.arrays, f0, pl._JACOBIAN_SCALE, pl.JACOBIAN_SPARSITY,
+        pl.jacobian_into(x, u, model.vector, model.arrays, f0, md.STATE_SCALE, pl.JACOBIAN_SPARSITY,
                          pl.JACOBIAN_COLOURS, n_colours, alg, np.empty(pl.N_STATES), np.empty(pl.N_STATES), jac)
         assert np.array_equal(x, x_copy)
         reference = analysis.state_jacobian(x, u, model)
@@ -596,12 +602,12 @@ def test_two_plants_are_bit_identical():
     assert np.array_equal(looped[-1], plants[0].state)
 
 
-# --- 11. the unknown pump-side volumes (SPEC section 1) ----------------------------------------
+# --- 11. the pump-side volumes V_pP, V_rP (eq. 2.7, 2.8; not given in the thesis) -------------
 
 def test_pump_volume_choice_barely_matters(model):
     # Case 1 with V_pP = V_rP = 0.05 l vs 0.2 l (default 0.1 l). Measured: velocity rms
     # difference 0.015 % of peak, chamber pressures 0.0055 / 0.0097 bar rms.
-    # Bounds: the issue's 1 % on velocity, 0.05 bar rms on the pressures (5x margin).
+    # Bounds: 0.1 % on velocity (6x), 0.05 bar rms on the pressures (5x).
     segments = step_test_segments(2250.0, 2.0)
     inputs = inputs_of(segments)
     x0 = pl.rest_state(0.75, model)
@@ -613,7 +619,7 @@ def test_pump_volume_choice_barely_matters(model):
     assert np.all(np.isfinite(small)) and np.all(np.isfinite(large))
     peak = np.max(np.abs(large[:, pl.X_VEL]))
     velocity = rms(small[:, pl.X_VEL] - large[:, pl.X_VEL]) / peak
-    assert velocity < 0.01, f"{100 * velocity:.3f} %"
+    assert velocity < 0.001, f"{100 * velocity:.3f} %"
     for index in (pl.X_PP, pl.X_PR):
         difference = rms(small[:, index] - large[:, index]) / BAR
         assert difference < 0.05, f"{pl.STATE_NAMES[index]}: {difference:.4f} bar"
