@@ -146,6 +146,20 @@ class SvdpEnv(gym.Env):
     limit ``env.unwrapped.servo_speed_limit_rad_s``. With sensor noise the position sensor
     and its SA2 estimator run every 1 ms period, also when ``action_repeat > 1``.
 
+    ## Rendering
+
+    ``render_mode="rgb_array"``: ``render()`` returns a 480x640x3 uint8 plot of the episode
+    so far (position, velocity and their references, chamber pressures with the limit line,
+    servo speed and valve spool), the same shape for every frame. The env keeps one
+    ``svdp_gym.rendering.TraceRenderer`` that draws only the rows added since the last
+    frame (about 0.5 ms a frame, ``python benchmarks/render_speed.py``). One row per agent
+    step: with ``action_repeat = k`` the traces are sampled every k ms.
+    ``metadata["render_fps"]`` is ``1000 / action_repeat`` on each instance, so
+    ``gymnasium.wrappers.RecordVideo`` (one frame per step) writes real-time video. At
+    ``action_repeat = 1`` that is 1000 frames per simulated second, all held in memory until
+    the episode ends: record with ``action_repeat`` 20-50, or pass ``fps=`` to RecordVideo
+    for slow motion.
+
     ## Arguments
 
     ```python
