@@ -26,7 +26,7 @@ from svdp_gym.tables import LookupTables, load_tables
 
 @dataclass(frozen=True)
 class Quantity:
-    """One entry of a model vector: the index constant's name, the entry's name, its unit."""
+    """One entry of a model vector: its index constant's name, its name, unit and meaning."""
 
     symbol: str
     name: str
@@ -54,6 +54,7 @@ class Parameter(Quantity):
     def __post_init__(self) -> None:
         if self.kind not in PACKING_KINDS:
             raise ValueError(f"kind must be one of {PACKING_KINDS}, got {self.kind!r}")
+
 
 STATES: tuple[State, ...] = (
     State("X_POS", "piston_position_m", "m", "piston position x_p, 0 at the retracted stop", 1e-2),
