@@ -6,7 +6,7 @@ Structure of every set (figures 7.6, 7.15, 7.20), per 1 ms sample:
     e      = v_cmd - v                           velocity error (m/s)
     omega  = P e + I(F(e + K_t exc))            velocity controller C_v(s) = P + F(s)/s
              - C_L p_L / K_q                    active damping, p_L = p_p - alpha p_r (7.14)
-    omega  limited to +-3000 rpm, exc = omega_limited - omega (fed back one sample later)
+    omega  limited to +-servo limit (3000 rpm nominal), exc = omega_limited - omega (next sample)
     spool  = clip(K_pp (p_ref - p_p), 0, 1)     piston-side PDV, only ever opening
 
 C_v(s) is split into a proportional part P and a proper F(s) in front of a free
@@ -19,36 +19,48 @@ integrator as the thesis implements it (section 7.1.2), and in front of the inte
 only for the PI sets (conventional back-calculation).
 
 The velocity feed-forward is the thesis' one: the reference velocity is added to the
-velocity-loop setpoint, not converted to a servo speed. The SPEC's linear ramp-error
-figures (K_v ~ 9.5 1/s for conservative +) are only reproduced with this form.
+velocity-loop setpoint, not converted to a servo speed. Only this form gives the thesis'
+type-1 ramp error of conservative + (section 7.1.3: 15.44 mm/s rms, 38 mm/s max on the
+quintic; docs/baselines.md).
+
+The servo limit is the plant's (``SvdpParameters.servo_speed_limit_rad_s``): every
+controller's ``step`` takes the limit of the running episode, so a randomised or user-set
+limit reaches the saturation and the anti-windup; ``ControllerDesign.servo_limit_rad_s`` is
+only the nominal default.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Union
 
 import numpy as np
 from scipy import signal
 
-SAMPLE_TIME_S = 1e-3
-SERVO_LIMIT_RAD_S = 3000.0 * 2.0 * np.pi / 60.0
-PISTON_AREA_M2 = 6.2e-3
-AREA_RATIO = 0.5
-PUMP_DISPLACEMENT_M3_REV = 28e-6
-ACTIVE_DAMPING_FLOW_GAIN_M3_RAD = PUMP_DISPLACEMENT_M3_REV / (2.0 * np.pi)
+from svdp_gym.constants import CONTROL_PERIOD_S, DIRECTION_SIGNS, NOMINAL, PRESSURE_LIMIT_BAR
+from svdp_gym.parameters import BAR_TO_PA
+
+SERVO_LIMIT_RAD_S = NOMINAL.servo_speed_limit_rad_s
+"""Nominal servo speed limit (+-3000 rpm); an episode's own limit is passed to ``step``."""
+PISTON_AREA_M2 = NOMINAL.piston_area_m2
+AREA_RATIO = NOMINAL.rod_area_m2 / NOMINAL.piston_area_m2
+ACTIVE_DAMPING_FLOW_GAIN_M3_RAD = NOMINAL.displacement_piston_m3_rev / (2.0 * np.pi)
 """K_q = D_p / (2 pi) = 4.456e-6 m^3/rad: turns the damping flow C_L p_L into servo speed (fig. 7.20)."""
-PRESSURE_REFERENCE_PA = 25e5
-DIRECTIONS = ("positive", "negative")
+PRESSURE_REFERENCE_PA = PRESSURE_LIMIT_BAR * BAR_TO_PA
+"""p_p reference of the pressure loops (sections 7.2.2, 7.3.3): the 25 bar limit."""
+DIRECTIONS = tuple(d for d, sign in DIRECTION_SIGNS.items() if sign != 0)
+"""Directions a single controller set is designed for ("positive", "negative")."""
 
 
 @dataclass(frozen=True)
 class ControllerDesign:
-    """One continuous controller set of chapter 7 (SPEC section 5 table).
+    """One continuous controller set of chapter 7 (sections 7.1-7.3, docs/baselines.md).
 
     velocity_num/den: C_v(s) from velocity error (m/s) to servo speed (rad/s), with one
     free integrator. position_gain: K_pos, position error (m) to velocity correction
     (m/s). pressure_gain: K_pp, p_p error (Pa) to spool fraction (<= 0; 0 = no loop).
     active_damping_m3_s_pa: C_L on p_L. anti_windup_gain: K_t, servo excess (rad/s) to
     equivalent velocity error (m/s), tuned on the linear plant (see ``tune_anti_windup``).
+    servo_limit_rad_s: the limit used when ``step`` is given none (nominal plant).
     """
 
     name: str
@@ -153,7 +165,7 @@ def _tustin(num: np.ndarray, den: np.ndarray, ts: float):
     return (num_z, np.atleast_1d(den_z)), (a, b, c, d)
 
 
-def discretise(design: ControllerDesign, sample_time_s: float = SAMPLE_TIME_S) -> DiscreteParts:
+def discretise(design: ControllerDesign, sample_time_s: float = CONTROL_PERIOD_S) -> DiscreteParts:
     """Tustin (eq. 8.1) images of the velocity controller's parts at ``sample_time_s``."""
     if not sample_time_s > 0.0:
         raise ValueError(f"sample_time_s must be > 0, got {sample_time_s}")
@@ -179,6 +191,10 @@ class Signals:
     reference_velocity: np.ndarray
     reference_velocity_previews: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     """(n, k) future reference velocities, nearest first; used to pick a set at standstill."""
+
+
+ServoLimit = Union[float, np.ndarray, None]
+"""Servo speed limit (rad/s) for ``step``: a scalar, one value per row, or None (the design's)."""
 
 
 def _pressure_spool(gain: float | np.ndarray, p_ref: float, p_p: np.ndarray) -> np.ndarray:
@@ -222,7 +238,7 @@ class CascadeController:
     State row layout: [integrator, previous excess, filter states...].
     """
 
-    def __init__(self, design: ControllerDesign, sample_time_s: float = SAMPLE_TIME_S) -> None:
+    def __init__(self, design: ControllerDesign, sample_time_s: float = CONTROL_PERIOD_S) -> None:
         if not isinstance(design, ControllerDesign):
             raise ValueError(f"design must be a ControllerDesign, got {type(design).__name__}")
         self.design = design
@@ -244,11 +260,13 @@ class CascadeController:
         state[rows] = 0.0
         state[rows, 0] = self._loop.damping(s)[rows] / self._loop.ci
 
-    def step(self, s: Signals, state: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(servo speed rad/s limited, spool fraction in [0, 1], next state)."""
+    def step(self, s: Signals, state: np.ndarray,
+             servo_limit_rad_s: ServoLimit = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(servo speed rad/s limited to ``servo_limit_rad_s``, spool fraction in [0, 1], next state)."""
         d = self.design
         u, xf, xi = self._loop.servo(s, state[:, 2:], state[:, 0], state[:, 1])
-        u_sat = np.clip(u, -d.servo_limit_rad_s, d.servo_limit_rad_s)
+        lim = d.servo_limit_rad_s if servo_limit_rad_s is None else servo_limit_rad_s
+        u_sat = np.clip(u, -lim, lim)
         new = np.empty_like(state)
         new[:, 0], new[:, 1], new[:, 2:] = xi, u_sat - u, xf
         return u_sat, _pressure_spool(d.pressure_gain, d.pressure_reference_pa, s.p_piston), new
@@ -267,7 +285,7 @@ class SwitchedController:
     """
 
     def __init__(self, positive: ControllerDesign, negative: ControllerDesign,
-                 sample_time_s: float = SAMPLE_TIME_S, deadband_m_s: float = 1e-3) -> None:
+                 sample_time_s: float = CONTROL_PERIOD_S, deadband_m_s: float = 1e-3) -> None:
         if positive.direction != "positive" or negative.direction != "negative":
             raise ValueError("positive/negative must be designs of direction 'positive' and 'negative'")
         if deadband_m_s < 0.0:
@@ -298,7 +316,9 @@ class SwitchedController:
         state[rows, 0] = damp[rows] / self.positive.ci
         state[rows, 2] = sel[rows]
 
-    def step(self, s: Signals, state: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def step(self, s: Signals, state: np.ndarray,
+             servo_limit_rad_s: ServoLimit = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """See :meth:`CascadeController.step`."""
         nfp = self.positive.nf
         sel = self.direction(s, state[:, 2])
         switched = sel != state[:, 2]
@@ -309,7 +329,9 @@ class SwitchedController:
         un, xfn_n, xin = self.negative.servo(s, xfn, state[:, 0], state[:, 1])
         pos = sel > 0
         u = np.where(pos, up, un)
-        lim = np.where(pos, self.positive.design.servo_limit_rad_s, self.negative.design.servo_limit_rad_s)
+        lim = servo_limit_rad_s
+        if lim is None:
+            lim = np.where(pos, self.positive.design.servo_limit_rad_s, self.negative.design.servo_limit_rad_s)
         u_sat = np.clip(u, -lim, lim)
         new = state.copy()
         new[:, 0] = np.where(pos, xip, xin)
@@ -334,7 +356,7 @@ class BlendedController:
 
     def __init__(self, positive: ControllerDesign | None = None, negative: ControllerDesign | None = None,
                  switching_velocity_m_s: float = 0.0, switching_margin_m_s: float = 0.02,
-                 sample_time_s: float = SAMPLE_TIME_S) -> None:
+                 sample_time_s: float = CONTROL_PERIOD_S) -> None:
         positive = positive or CONTROLLER_DESIGNS["high_performance_positive"]
         negative = negative or CONTROLLER_DESIGNS["high_performance_negative"]
         if positive.direction != "positive" or negative.direction != "negative":
@@ -368,7 +390,9 @@ class BlendedController:
         state[rows] = 0.0
         state[rows, 0] = damp[rows] / self.loops[1].ci
 
-    def step(self, s: Signals, state: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def step(self, s: Signals, state: np.ndarray,
+             servo_limit_rad_s: ServoLimit = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """See :meth:`CascadeController.step`."""
         lam = self.weight(s.reference_velocity)
         kp = self._blend(lam, lambda lp: lp.parts.proportional)
         ki = self._blend(lam, lambda lp: lp.df)
@@ -381,7 +405,7 @@ class BlendedController:
         u_i = neg.ci * state[:, 0] + neg.di * w
         xi = neg.ai * state[:, 0] + neg.bi * w
         u = kp * e + u_i - kd * (s.p_piston - neg.design.area_ratio * s.p_rod)
-        lim = neg.design.servo_limit_rad_s
+        lim = neg.design.servo_limit_rad_s if servo_limit_rad_s is None else servo_limit_rad_s
         u_sat = np.clip(u, -lim, lim)
         new = np.column_stack([xi, u_sat - u])
         d = neg.design

@@ -16,23 +16,31 @@ from typing import Union
 import numpy as np
 from scipy import signal
 
+from svdp_gym.constants import CONTROL_PERIOD_S, NOMINAL
+from svdp_gym.trajectories import BLEND_TIME_S, CRUISE_SPEED_M_S, HIGH_M, LOW_M, MIDDLE_DWELL_S
+
+from svdp_gym.parameters import RPM_TO_RAD_S
+
 from .controllers import (
-    Signals,
     ACTIVE_DAMPING_FLOW_GAIN_M3_RAD,
     CONTROLLER_DESIGNS,
     PISTON_AREA_M2,
-    SAMPLE_TIME_S,
+    PRESSURE_REFERENCE_PA,
     ControllerDesign,
+    Signals,
     discretise,
 )
 
 TransferFunction = Union[tuple, signal.lti]
 """A SISO transfer function: ``(num, den)`` in s (highest power first) or a scipy ``lti``."""
 
-EQUIVALENT_MASS_650MM_KG = 870.0
-"""M_eq at the critical operating points (x_p = 650 mm), SPEC section 1 (derived)."""
-VISCOUS_FRICTION_N_S_M = {"positive": 9.9e3, "negative": 19.8e3}
-"""B_v+ and B_v- (appendix A); with M_eq they give the mechanical part p_L = (M s + B) v / A_p."""
+VISCOUS_FRICTION_N_S_M = {"positive": NOMINAL.viscous_friction_positive_n_s_m,
+                          "negative": NOMINAL.viscous_friction_negative_n_s_m}
+"""B_v+ and B_v- (table A.1); with M_eq they give the mechanical part p_L = (M s + B) v / A_p."""
+EQUIVALENT_MASS_650MM_KG = VISCOUS_FRICTION_N_S_M["positive"] / 11.35
+"""M_eq0 at the critical operating points (x_p = 650 mm), 872 kg: the s-coefficient of
+eq. (7.24) is B_v+/M_eq0 = 11.35 1/s (eq. 7.20 with C_L = 0); eq. (7.25) gives the same
+872 kg as B_v-/22.71."""
 
 DEFAULT_GRID_RAD_S = np.logspace(-3, 4, 200_001)
 
@@ -96,7 +104,7 @@ class LinearPlant:
     g21: TransferFunction | None = None
     g22: TransferFunction | None = None
     equivalent_mass_kg: float = EQUIVALENT_MASS_650MM_KG
-    viscous_friction_n_s_m: float = 9.9e3
+    viscous_friction_n_s_m: float = VISCOUS_FRICTION_N_S_M["positive"]
     piston_area_m2: float = PISTON_AREA_M2
 
 
@@ -145,6 +153,50 @@ def damped_plant(plant: LinearPlant, c_l: float, flow_gain: float = ACTIVE_DAMPI
             nc, dc = cross
             out["g22"] = (np.polysub(np.polymul(n22, dc), np.polymul(nc, d22)), np.polymul(d22, dc))
     return out
+
+
+# --------------------------------------------------------------------------------------
+# The thesis' design figures (chapter 7)
+# --------------------------------------------------------------------------------------
+
+PUBLISHED_DESIGN_FIGURES: tuple[tuple[str, str, str, float, str, str], ...] = (
+    # (design, loop, LoopFigures attribute, published value, kind, thesis source)
+    ("conservative_positive", "velocity", "gain_margin_db", 11.0, "gm", "7.1.1, fig. 7.3"),
+    ("conservative_positive", "velocity", "phase_margin_deg", 57.6, "pm", "7.1.1, fig. 7.3"),
+    ("conservative_positive", "velocity", "bandwidth_rad_s", 18.65, "bw", "7.1.1, table 9.1"),
+    ("conservative_positive", "position", "bandwidth_rad_s", 11.54, "bw", "7.1.2, fig. 7.5"),
+    ("conservative_negative", "velocity", "gain_margin_db", 10.0, "gm", "7.2.3, fig. 7.14"),
+    ("conservative_negative", "velocity", "phase_margin_deg", 58.2, "pm", "7.2.3, fig. 7.14"),
+    ("conservative_negative", "velocity", "bandwidth_rad_s", 34.77, "bw", "7.2.3, table 9.1"),
+    ("conservative_negative", "position", "gain_margin_db", 10.0, "gm", "7.2.4, fig. 7.16"),
+    ("conservative_negative", "position", "phase_margin_deg", 63.4, "pm", "7.2.4, fig. 7.16"),
+    ("conservative_negative", "position", "bandwidth_rad_s", 17.34, "bw", "7.2.4"),
+    ("conservative_negative", "pressure", "gain_crossover_rad_s", 6.1, "bw", "7.2.2, fig. 7.13"),
+    ("conservative_negative", "pressure", "bandwidth_rad_s", 6.2, "bw", "7.2.2"),
+    ("high_performance_positive", "velocity", "phase_margin_deg", 52.1, "pm", "7.3.2, fig. 7.22"),
+    ("high_performance_positive", "velocity", "gain_crossover_rad_s", 68.9, "bw", "7.3.2, fig. 7.22"),
+    ("high_performance_positive", "velocity", "bandwidth_rad_s", 108.6, "bw", "7.3.2, table 9.1"),
+    ("high_performance_positive", "position", "gain_crossover_rad_s", 10.9, "bw", "7.3.2"),
+    ("high_performance_positive", "position", "bandwidth_rad_s", 13.5, "bw", "7.3.2"),
+    ("high_performance_negative", "velocity", "phase_margin_deg", 52.1, "pm", "7.3.3, fig. 7.27"),
+    ("high_performance_negative", "velocity", "gain_crossover_rad_s", 111.0, "bw", "7.3.3, fig. 7.27"),
+    ("high_performance_negative", "velocity", "bandwidth_rad_s", 174.3, "bw", "7.3.3, table 9.1"),
+    ("high_performance_negative", "position", "gain_crossover_rad_s", 17.4, "bw", "7.3.3"),
+    ("high_performance_negative", "pressure", "gain_crossover_rad_s", 17.4, "bw", "7.3.3, fig. 7.26"),
+)
+"""Every margin, crossover and bandwidth chapter 7 prints for the four sets."""
+
+DESIGN_TOLERANCES = {"gm": 1.5, "pm": 5.0, "bw": 0.15}
+"""Acceptance band of a design figure against the published one (the "band" column of
+``python -m baselines.design``): 1.5 dB (gain margin), 5 deg (phase margin), 15 %
+(crossover / bandwidth frequencies). The tests bound the measured deviations more tightly."""
+
+
+def design_deviation(value: float, published: float, kind: str) -> float:
+    """Deviation in the unit of ``DESIGN_TOLERANCES[kind]``: dB, deg, or relative."""
+    if kind not in DESIGN_TOLERANCES:
+        raise ValueError(f"kind must be one of {sorted(DESIGN_TOLERANCES)}, got {kind!r}")
+    return value - published if kind in ("gm", "pm") else value / published - 1.0
 
 
 # --------------------------------------------------------------------------------------
@@ -292,7 +344,7 @@ def design_figures(design: ControllerDesign | str,
 
 
 def discrete_vs_continuous(design: ControllerDesign | str, w: np.ndarray | None = None,
-                           sample_time_s: float = SAMPLE_TIME_S) -> dict[str, np.ndarray]:
+                           sample_time_s: float = CONTROL_PERIOD_S) -> dict[str, np.ndarray]:
     """Relative magnitude error and phase error (deg) of the Tustin velocity controller.
 
     The discrete response is that of the realisation the controller runs (integrator and
@@ -319,7 +371,7 @@ def _zresp(tf: tuple[np.ndarray, np.ndarray], z: np.ndarray) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------------------
-# Linear closed-loop simulation (tuning K_t, sanity checks against SPEC section 4)
+# Linear closed-loop simulation (tuning K_t, the thesis' linear ramp error, docs/baselines.md)
 # --------------------------------------------------------------------------------------
 
 def _plant_ss(plant: LinearPlant, sample_time_s: float):
@@ -369,25 +421,36 @@ def simulate_linear(controller, plant: LinearPlant, reference_position: np.ndarr
     return out
 
 
-def quintic_stroke(stroke_m: float = 0.55, speed_m_s: float = 0.1875, blend_s: float = 0.8,
-                   sample_time_s: float = SAMPLE_TIME_S) -> tuple[np.ndarray, np.ndarray]:
-    """Reference (x, v) of one stroke whose speed follows a quintic smoothstep up and down."""
+def quintic_stroke(stroke_m: float = HIGH_M - LOW_M, speed_m_s: float = CRUISE_SPEED_M_S,
+                   blend_s: float = BLEND_TIME_S, sample_time_s: float = CONTROL_PERIOD_S,
+                   dwell_s: float = 0.0, smoothstep: str = "quintic") -> tuple[np.ndarray, np.ndarray]:
+    """Reference (x, v) of one stroke whose speed follows a smoothstep up and down, followed
+    by ``dwell_s`` at rest (the env's metrics window is stroke + 1 s dwell).
+
+    ``smoothstep``: "quintic" (the env's trajectory, continuous acceleration) or "cubic"
+    (acceleration steps at the blend ends), to compare blend shapes on the linear model.
+    """
     if not (stroke_m > speed_m_s * blend_s and blend_s > 0.0):
         raise ValueError("stroke_m must exceed speed_m_s * blend_s and blend_s must be > 0")
+    if not dwell_s >= 0.0:
+        raise ValueError(f"dwell_s must be >= 0, got {dwell_s}")
+    shapes = {"quintic": lambda u: u ** 3 * (10.0 - 15.0 * u + 6.0 * u ** 2),
+              "cubic": lambda u: u ** 2 * (3.0 - 2.0 * u)}
+    if smoothstep not in shapes:
+        raise ValueError(f"smoothstep must be one of {sorted(shapes)}, got {smoothstep!r}")
     cruise = (stroke_m - speed_m_s * blend_s) / speed_m_s
-    total = 2.0 * blend_s + cruise
+    total = 2.0 * blend_s + cruise + dwell_s
     t = np.arange(0.0, total, sample_time_s)
 
     def smooth(u):
-        u = np.clip(u, 0.0, 1.0)
-        return u ** 3 * (10.0 - 15.0 * u + 6.0 * u ** 2)
+        return shapes[smoothstep](np.clip(u, 0.0, 1.0))
 
     v = speed_m_s * (smooth(t / blend_s) - smooth((t - blend_s - cruise) / blend_s))
     x = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * sample_time_s)])
     return x, v
 
 
-def tune_anti_windup(design: ControllerDesign, candidates: np.ndarray, step_m_s: float = 0.1875,
+def tune_anti_windup(design: ControllerDesign, candidates: np.ndarray, step_m_s: float = CRUISE_SPEED_M_S,
                      duration_s: float = 1.5) -> tuple[float, np.ndarray]:
     """rms velocity error after a saturating velocity step (start of the ramp trajectory) per K_t.
 
@@ -399,10 +462,10 @@ def tune_anti_windup(design: ControllerDesign, candidates: np.ndarray, step_m_s:
     from .controllers import CascadeController
 
     plant = THESIS_PLANTS[design.direction]
-    t = np.arange(0.0, duration_s, SAMPLE_TIME_S)
+    t = np.arange(0.0, duration_s, CONTROL_PERIOD_S)
     sign = 1.0 if design.direction == "positive" else -1.0
     v_ref = np.full_like(t, sign * step_m_s)
-    x_ref = np.cumsum(v_ref) * SAMPLE_TIME_S
+    x_ref = np.cumsum(v_ref) * CONTROL_PERIOD_S
     rms = []
     for kt in candidates:
         ctrl = CascadeController(replace(design, anti_windup_gain=float(kt)))
@@ -411,3 +474,118 @@ def tune_anti_windup(design: ControllerDesign, candidates: np.ndarray, step_m_s:
         rms.append(np.sqrt(np.mean(err ** 2)) if np.all(np.isfinite(err)) else np.inf)
     rms = np.asarray(rms)
     return float(candidates[int(np.argmin(rms))]), rms
+
+
+# --------------------------------------------------------------------------------------
+# The plant module's own linearisation at the thesis' critical operating points
+# --------------------------------------------------------------------------------------
+
+CRITICAL_POSITION_M = 0.650
+CRITICAL_SERVO_SPEED_RAD_S = 2500.0 * RPM_TO_RAD_S
+"""Section 5.2: the critical operating points are x_p = 650 mm at +-2500 rpm."""
+
+
+def plant_linearisation() -> dict[str, LinearPlant]:
+    """G_s+ and G_s- of the env's nonlinear plant, linearised as chapter 5 does (section 5.5).
+
+    Positive: steady state at +2500 rpm; negative: -2500 rpm with the valve holding p_p at
+    25 bar, flow gain taken at 35 % opening and the pump slope read as the thesis does
+    (docs/model.md section 7). M_eq is the model table's value at 650 mm.
+    """
+    from svdp_gym import analysis
+    from svdp_gym.plant import compile_model
+    from svdp_gym.tables import interp1
+
+    model = compile_model()
+    mass = float(interp1(model.tables.position_grid_m, model.tables.equivalent_mass_kg, CRITICAL_POSITION_M))
+    plus = analysis.linearize(analysis.steady_state(CRITICAL_POSITION_M, CRITICAL_SERVO_SPEED_RAD_S, model=model),
+                              model).simplified()
+    op_minus = analysis.pressure_controlled_steady_state(CRITICAL_POSITION_M, -CRITICAL_SERVO_SPEED_RAD_S,
+                                                         PRESSURE_REFERENCE_PA, model=model)
+    minus = analysis.linearize(op_minus, model, spool_for_gain=0.35, pump_slope="speed_magnitude").simplified()
+    return {
+        "positive": LinearPlant(g11=plus.transfer_function(0, 0), equivalent_mass_kg=mass,
+                                viscous_friction_n_s_m=VISCOUS_FRICTION_N_S_M["positive"]),
+        "negative": LinearPlant(g11=minus.transfer_function(0, 0), g12=minus.transfer_function(0, 1),
+                                g21=minus.transfer_function(1, 0), g22=minus.transfer_function(1, 1),
+                                equivalent_mass_kg=mass, viscous_friction_n_s_m=VISCOUS_FRICTION_N_S_M["negative"]),
+    }
+
+
+# --------------------------------------------------------------------------------------
+# python -m baselines.design: every linear-model figure docs/baselines.md quotes
+# --------------------------------------------------------------------------------------
+
+def linear_quintic_errors(design: ControllerDesign, blend_s: float = BLEND_TIME_S,
+                          dwell_s: float = MIDDLE_DWELL_S, smoothstep: str = "quintic") -> dict[str, float]:
+    """Tracking errors of ``design`` on the thesis' linear plant of its direction, one stroke
+    (see :func:`quintic_stroke`) plus ``dwell_s`` at rest.
+
+    rms / max velocity error v_ref - v (mm/s), rms position error (mm), and the rms of the
+    velocity loop's input v_ref + K_pos (x_ref - x) - v (mm/s), an alternative error definition.
+    """
+    from .controllers import CascadeController
+
+    sign = 1.0 if design.direction == "positive" else -1.0
+    x, v = quintic_stroke(blend_s=blend_s, dwell_s=dwell_s, smoothstep=smoothstep)
+    out = simulate_linear(CascadeController(design), THESIS_PLANTS[design.direction], sign * x, sign * v)
+    e_v, e_x = sign * v - out["velocity"], sign * x - out["position"]
+    e_loop = e_v + design.position_gain * e_x
+    return {"rms_velocity_error_mm_s": 1e3 * float(np.sqrt(np.mean(e_v ** 2))),
+            "max_velocity_error_mm_s": 1e3 * float(np.max(np.abs(e_v))),
+            "rms_position_error_mm": 1e3 * float(np.sqrt(np.mean(e_x ** 2))),
+            "rms_velocity_loop_input_mm_s": 1e3 * float(np.sqrt(np.mean(e_loop ** 2)))}
+
+
+def _print_design_figures(figures: dict[str, DesignFigures], title: str) -> None:
+    print(title)
+    print(f"{'set':<27} {'loop':<9} {'figure':<21} {'ours':>8} {'thesis':>8} {'dev':>8}  band  source")
+    for name, loop, attr, published, kind, source in PUBLISHED_DESIGN_FIGURES:
+        value = getattr(getattr(figures[name], loop), attr)
+        dev = design_deviation(value, published, kind)
+        dev_s = f"{100 * dev:+7.1f}%" if kind == "bw" else f"{dev:+8.2f}"
+        mark = "pass" if abs(dev) <= DESIGN_TOLERANCES[kind] else "FAIL"
+        print(f"{name:<27} {loop:<9} {attr:<21} {value:8.2f} {published:8.2f} {dev_s}  {mark}  {source}")
+    print("Damped plant (active damping closed): natural frequency rad/s, damping ratio")
+    for name, f in figures.items():
+        print(f"{name:<27} {f.damped_natural_frequency_rad_s:8.2f} {f.damped_damping_ratio:8.3f}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Print the design figures vs chapter 7, the Tustin error and the linear tracking errors."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m baselines.design", description=main.__doc__)
+    parser.add_argument("--plant", action="store_true",
+                        help="also compute the design figures on the plant module's own linearisation")
+    args = parser.parse_args(argv)
+    _print_design_figures({name: design_figures(name) for name in CONTROLLER_DESIGNS},
+                          "Design figures on the thesis' plants (eq. 5.26, 5.27) vs chapter 7")
+    if args.plant:
+        plants = plant_linearisation()
+        on_plant = {name: design_figures(name, plants[d.direction]) for name, d in CONTROLLER_DESIGNS.items()}
+        _print_design_figures(on_plant, "\nDesign figures on the plant's linearisation (svdp_gym.analysis)")
+    print("\nTustin at 1 ms vs continuous C_v below 100 rad/s: max |magnitude error| %, max |phase error| deg")
+    for name in CONTROLLER_DESIGNS:
+        r = discrete_vs_continuous(name, w=np.logspace(-1, 2, 300))
+        print(f"{name:<27} {100 * np.max(np.abs(r['magnitude_ratio_error'])):8.3f} "
+              f"{np.max(np.abs(r['phase_error_deg'])):8.3f}")
+    print(f"\nLinear closed loop, quintic stroke of {1e3 * (HIGH_M - LOW_M):.0f} mm + {MIDDLE_DWELL_S:.1f} s dwell: "
+          "v rms / v max mm/s, x rms mm, x rms / v rms s")
+    for blend_s in (0.5, BLEND_TIME_S, 1.0):
+        for name, design in CONTROLLER_DESIGNS.items():
+            m = linear_quintic_errors(design, blend_s)
+            ratio = m["rms_position_error_mm"] / m["rms_velocity_error_mm_s"]
+            print(f"T = {blend_s:.1f} s  {name:<27} {m['rms_velocity_error_mm_s']:7.2f} "
+                  f"{m['max_velocity_error_mm_s']:6.1f} {m['rms_position_error_mm']:7.3f} {ratio:6.3f}")
+    sweep = np.array([0.0, 5e-4, 1e-3, 2e-3, 3e-3, 4e-3])
+    print("\nAnti-windup: rms velocity error mm/s over 1.5 s after the saturating ramp step, per K_t")
+    print(f"{'set':<27} " + " ".join(f"{kt:>8g}" for kt in sweep) + "   default")
+    for name, design in CONTROLLER_DESIGNS.items():
+        _, rms = tune_anti_windup(design, sweep)
+        print(f"{name:<27} " + " ".join(f"{1e3 * r:8.2f}" for r in rms) + f"   {design.anti_windup_gain:g}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,17 +1,20 @@
 """Evaluate the thesis controllers in the SvDP env against the published figures.
 
-    python -m baselines.evaluate                      # full table, docs/baselines.md + PNGs
-    python -m baselines.evaluate --quick --out /tmp/x # the four directional quintic runs only
+    python -m baselines.evaluate                       # full table, runs/baselines/baselines.md + PNGs
+    python -m baselines.evaluate --out docs            # refresh docs/baselines.md (tables only) and its PNGs
+    python -m baselines.evaluate --quick --out /tmp/x  # the four directional quintic runs only
 
 Every baseline runs the quintic and the ramp trajectory of its direction (conservative /
 high-performance + on SvDP-Positive-v0, - on SvDP-Negative-v0; blended and the switched
 "full" sets on SvDP-Full-v0). The table gives the env's episode metrics over the
-direction's evaluation window next to the thesis' simulated figures (SPEC section 5,
-sections 7.1.3, 7.2.5, 7.3) with their ratio and a pass mark for the +-30 % target.
-
-``--chatter`` (on by default in a full run) adds the section 8.2 lab finding: every
+direction's evaluation window next to the thesis' simulated figures (sections 7.1.3, 7.2.5,
+7.3.2, 7.3.3; rounded in tables 9.2 / 10.1) with their ratio and a pass mark for the +-30 %
+band. A full run also adds the section 8.2 lab finding (``--no-chatter`` skips it): every
 directional set on its quintic with and without ``sensor_noise``, and the rms servo-command
 chatter the noise causes.
+
+The output folder defaults to ``runs/baselines`` (git-ignored). With ``--out docs`` the
+tables are filled in between the markers of the hand-written docs/baselines.md.
 """
 from __future__ import annotations
 
@@ -25,31 +28,34 @@ from pathlib import Path
 
 import numpy as np
 
+from svdp_gym.constants import ENV_IDS as _DIRECTION_OF_ENV_ID
+from svdp_gym.constants import PRESSURE_LIMIT_BAR
 from svdp_gym.evaluation import RAD_S_TO_RPM, EvaluationResult, evaluate, format_table, plot_run
 from svdp_gym.sensors import SA2Differentiator, SensorConfig
 
 from .controllers import CONTROLLER_DESIGNS, discretise
-
 from .policy import make
 
 TOLERANCE = 0.30
-"""Acceptance band of the thesis figures (SPEC section 5): |ours / thesis - 1| <= 30 %."""
+"""Acceptance band against the thesis' simulated figures: |ours / thesis - 1| <= 30 %."""
 
-ENV_IDS = {
-    "positive": "svdp_gym/SvDP-Positive-v0",
-    "negative": "svdp_gym/SvDP-Negative-v0",
-    "full": "svdp_gym/SvDP-Full-v0",
-}
+DEFAULT_OUT = Path("runs") / "baselines"
+"""Where a plain ``python -m baselines.evaluate`` writes (git-ignored, never a tracked file)."""
 
-# Thesis' simulated figures, (family, direction, trajectory) -> {metric key: value}
-# (SPEC section 5 table; sections 7.1.3, 7.2.5, 7.3; tables 9.2 / 10.1).
+ENV_IDS = {direction: env_id for env_id, direction in _DIRECTION_OF_ENV_ID.items()}
+"""Motion direction -> registered env id (the inverse of ``svdp_gym.constants.ENV_IDS``)."""
+
+# Thesis' simulated figures on the nonlinear model, (family, direction, trajectory) -> {metric key: value}:
+# cons+ section 7.1.3 (figures 7.7, 7.8), cons- section 7.2.5 (figures 7.17, 7.18),
+# HP+ section 7.3.2 (figures 7.23, 7.24), HP- section 7.3.3 (figure 7.28; the ramp is
+# "not given": section 7.3.2 only says it saturates likewise). Tables 9.2 / 10.1 repeat the
+# quintic velocity figures rounded (15.4, 8.0, 2.5, 1.3 mm/s).
 THESIS: dict[tuple[str, str, str], dict[str, float]] = {
     ("conservative", "positive", "quintic"): {"rms_velocity_error_mm_s": 15.44, "max_velocity_error_mm_s": 38.0,
                                               "rms_position_error_mm": 2.68},
     ("conservative", "positive", "ramp"): {"rms_velocity_error_mm_s": 47.5, "rms_position_error_mm": 5.57},
     ("conservative", "negative", "quintic"): {"rms_velocity_error_mm_s": 8.00, "rms_position_error_mm": 0.97,
                                               "rms_p_piston_error_to_25bar_bar": 3.73},
-    # the 3.83 bar of the ramp is in the text of section 7.2.5 (not in the SPEC table)
     ("conservative", "negative", "ramp"): {"rms_velocity_error_mm_s": 34.59, "rms_position_error_mm": 2.46,
                                            "rms_p_piston_error_to_25bar_bar": 3.83},
     ("high_performance", "positive", "quintic"): {"rms_velocity_error_mm_s": 2.45, "rms_position_error_mm": 0.19},
@@ -114,7 +120,8 @@ def window_slice(env_id: str, trajectory: str, n_rows: int) -> slice:
     return slice(max(start - 1, 0), min(stop - 1, n_rows))
 
 
-def pressurised_pp_error_bar(trace: dict[str, np.ndarray], rows: slice, threshold_bar: float = 25.0) -> float:
+def pressurised_pp_error_bar(trace: dict[str, np.ndarray], rows: slice,
+                             threshold_bar: float = PRESSURE_LIMIT_BAR) -> float:
     """RMS of p_p - 25 bar from the first time p_p reaches the threshold to the window end.
 
     The env's metric averages over the whole window, including the start of the negative
@@ -126,7 +133,18 @@ def pressurised_pp_error_bar(trace: dict[str, np.ndarray], rows: slice, threshol
     hit = np.nonzero(p >= threshold_bar)[0]
     if hit.size == 0:
         return math.nan
-    return float(np.sqrt(np.mean((p[hit[0]:] - 25.0) ** 2)))
+    return float(np.sqrt(np.mean((p[hit[0]:] - PRESSURE_LIMIT_BAR) ** 2)))
+
+
+def pressurisation_time_s(trace: dict[str, np.ndarray], rows: slice,
+                          threshold_bar: float = PRESSURE_LIMIT_BAR) -> float:
+    """Time from the window start until p_p first reaches the threshold (nan if never)."""
+    p = trace["p_piston_bar"][rows]
+    hit = np.nonzero(p >= threshold_bar)[0]
+    if hit.size == 0:
+        return math.nan
+    t = trace["time_s"][rows]
+    return float(t[hit[0]] - t[0])
 
 
 def table_row(run: Run, result: EvaluationResult) -> dict:
@@ -150,6 +168,7 @@ def table_row(run: Run, result: EvaluationResult) -> dict:
     if ep.trace is not None and run.direction == "negative":
         rows = window_slice(run.env_id, run.trajectory, len(ep.trace["time_s"]))
         row["pp_pressurised"] = pressurised_pp_error_bar(ep.trace, rows)
+        row["pp_reached_s"] = pressurisation_time_s(ep.trace, rows)
     return row
 
 
@@ -159,12 +178,13 @@ COLUMNS = [
     ("v_max", "v max mm/s"), ("v_max_thesis", "thesis"),
     ("x_rms", "x rms mm"), ("x_thesis", "thesis"), ("x_ratio", "ratio"), ("x_pass", "+-30%"),
     ("pp_rms", "p_p-25 rms bar"), ("pp_thesis", "thesis"), ("pp_ratio", "ratio"), ("pp_pass", "+-30%"),
-    ("pp_pressurised", "p_p-25 rms once >=25 bar"),
+    ("pp_pressurised", "p_p-25 rms once >=25 bar"), ("pp_reached_s", "p_p >=25 bar after s"),
     ("limit_time", "t >25 bar s"), ("limit_max", "max excess bar"), ("terminated", "term."),
 ]
 FORMATS = {"v_rms": ".2f", "v_thesis": ".2f", "v_ratio": ".2f", "v_max": ".1f", "v_max_thesis": ".0f",
            "x_rms": ".3f", "x_thesis": ".2f", "x_ratio": ".2f", "pp_rms": ".2f", "pp_thesis": ".2f",
-           "pp_ratio": ".2f", "pp_pressurised": ".2f", "limit_time": ".3f", "limit_max": ".2f"}
+           "pp_ratio": ".2f", "pp_pressurised": ".2f", "pp_reached_s": ".2f", "limit_time": ".3f",
+           "limit_max": ".2f"}
 
 
 # --------------------------------------------------------------------------------------
@@ -236,7 +256,9 @@ CHATTER_FORMATS = {"v_clean": ".2f", "v_noisy": ".2f", "v_ratio": ".2f", "x_clea
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m baselines.evaluate", description=__doc__.split("\n\n")[0])
     parser.add_argument("--episodes", type=int, default=1, help="episodes per run (seeds 0..n-1), default 1")
-    parser.add_argument("--out", default="docs", help="folder for baselines.md and the PNGs (default docs)")
+    parser.add_argument("--out", default=str(DEFAULT_OUT),
+                        help=f"folder for baselines.md and the PNGs (default {DEFAULT_OUT}; "
+                             "--out docs refreshes the tables of docs/baselines.md)")
     parser.add_argument("--sensor-noise", action="store_true", help="evaluate with the noisy SA2 velocity")
     parser.add_argument("--randomize", action="store_true", help="randomise plant parameters per episode")
     parser.add_argument("--quick", action="store_true", help="only the four directional quintic runs")

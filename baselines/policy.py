@@ -3,11 +3,18 @@
 The policy reads only the observation vector (``svdp_gym.observation`` layout) and keeps one
 controller state row per environment, so it drops into ``evaluate_policy`` or a hand-written
 loop over a ``VectorEnv`` unchanged.
+
+Action[0] is servo speed / the env's servo limit (``SvdpEnv.servo_speed_limit_rad_s``, drawn
+per episode with ``randomize`` or set through ``params``). The observation does not carry
+that limit, so the policy is told it: ``make(..., servo_limit_rad_s=...)`` or, per episode
+after ``env.reset``, ``policy.set_servo_limit(env.unwrapped.servo_speed_limit_rad_s)``.
+The default is the nominal limit (``svdp_gym.constants.NOMINAL``).
 """
 from __future__ import annotations
 
 import numpy as np
 
+from svdp_gym.constants import DIRECTION_SIGNS, NOMINAL
 from svdp_gym.observation import INDEX, PREVIEW_STEPS, SCALES, SIZE
 
 from .controllers import (
@@ -44,16 +51,39 @@ class BaselinePolicy:
     whose ``episode_start`` is True (and all rows of a fresh state) are reset before the
     step, with the integrator preset so the first command has no damping bump. ``deterministic`` is
     accepted for compatibility; the controllers are deterministic anyway.
+
+    ``servo_limit_rad_s`` is the env's servo speed limit: the controller saturates (and its
+    anti-windup acts) there, and action[0] = servo speed / limit. A scalar, or one value per
+    env row for a ``VectorEnv`` whose envs draw different limits.
     """
 
-    def __init__(self, controller, name: str, direction: str) -> None:
+    def __init__(self, controller, name: str, direction: str,
+                 servo_limit_rad_s: float | np.ndarray = NOMINAL.servo_speed_limit_rad_s) -> None:
         self.controller = controller
         self.name = name
         self.direction = direction
         self._state: np.ndarray | None = None
+        self.set_servo_limit(servo_limit_rad_s)
 
     def __repr__(self) -> str:
         return f"BaselinePolicy(name={self.name!r}, direction={self.direction!r})"
+
+    @property
+    def servo_limit_rad_s(self) -> float | np.ndarray:
+        """Servo speed limit (rad/s) the commands are limited to and scaled by."""
+        return self._servo_limit
+
+    def set_servo_limit(self, servo_limit_rad_s: float | np.ndarray) -> None:
+        """Use the env's limit from now on (call after each ``reset`` of a randomised env).
+
+        Controller states are kept, so it may be called between ``reset`` and the first
+        ``predict`` of an episode as well as mid-episode.
+        """
+        lim = np.asarray(servo_limit_rad_s, dtype=np.float64)
+        if lim.ndim > 1 or lim.size == 0 or not np.all(np.isfinite(lim)) or not np.all(lim > 0.0):
+            raise ValueError("servo_limit_rad_s must be a finite value > 0 (rad/s) or a 1-D array of them, "
+                             f"got {servo_limit_rad_s!r}")
+        self._servo_limit = float(lim) if lim.ndim == 0 else lim.copy()
 
     def reset(self) -> None:
         """Forget all controller states (integrators, filters, selected set)."""
@@ -92,25 +122,26 @@ class BaselinePolicy:
             starts = np.zeros(n, dtype=bool)
         if fresh:
             starts[:] = True
+        lim = self._servo_limit
+        if np.ndim(lim) == 1 and np.size(lim) != n:
+            raise ValueError(f"servo_limit_rad_s has {np.size(lim)} entries, the observation batch {n} rows")
         signals = observation_signals(obs)
         if starts.any():
             self.controller.start(signals, starts, state)
-        servo, spool, state = self.controller.step(signals, state)
+        servo, spool, state = self.controller.step(signals, state, lim)
         action = np.empty((n, 2), dtype=np.float32)
-        action[:, 0] = servo / self._servo_scale()
+        action[:, 0] = servo / lim
         action[:, 1] = 2.0 * spool - 1.0  # spool fraction [0, 1] -> action [-1, 1]
         np.clip(np.nan_to_num(action, nan=0.0), -1.0, 1.0, out=action)
         self._state = state
         return (action[0] if single else action), state
 
-    def _servo_scale(self) -> float:
-        return float(SCALES[INDEX["servo_speed"]])
 
-
+_ALL_DIRECTIONS = tuple(DIRECTION_SIGNS)
 _DIRECTIONS = {
-    "conservative": ("positive", "negative", "full"),
-    "high_performance": ("positive", "negative", "full"),
-    "blended": ("full",),
+    "conservative": _ALL_DIRECTIONS,
+    "high_performance": _ALL_DIRECTIONS,
+    "blended": tuple(d for d, sign in DIRECTION_SIGNS.items() if sign == 0),
 }
 
 
@@ -119,7 +150,8 @@ def available() -> list[str]:
     return list(_DIRECTIONS)
 
 
-def make(name: str, direction: str = "full", **kwargs) -> BaselinePolicy:
+def make(name: str, direction: str = "full", servo_limit_rad_s: float | np.ndarray | None = None,
+         **kwargs) -> BaselinePolicy:
     """Policy of controller family ``name`` for motion ``direction``.
 
     "conservative" / "high_performance": the thesis set of that direction; "full" switches
@@ -127,6 +159,8 @@ def make(name: str, direction: str = "full", **kwargs) -> BaselinePolicy:
     (:class:`SwitchedController`). "blended": the section 7.4 tanh blend of the two
     high-performance sets, "full" only; ``kwargs`` go to :class:`BlendedController`
     (switching_velocity_m_s, switching_margin_m_s) or :class:`SwitchedController` (deadband_m_s).
+    ``servo_limit_rad_s``: the env's servo speed limit (default nominal, see
+    :meth:`BaselinePolicy.set_servo_limit`).
     """
     if name not in _DIRECTIONS:
         raise ValueError(f"name must be one of {available()}, got {name!r}")
@@ -141,4 +175,6 @@ def make(name: str, direction: str = "full", **kwargs) -> BaselinePolicy:
         if kwargs:
             raise ValueError(f"{name!r} on direction {direction!r} takes no options, got {sorted(kwargs)}")
         controller = CascadeController(CONTROLLER_DESIGNS[f"{name}_{direction}"])
-    return BaselinePolicy(controller, name, direction)
+    if servo_limit_rad_s is None:
+        servo_limit_rad_s = NOMINAL.servo_speed_limit_rad_s
+    return BaselinePolicy(controller, name, direction, servo_limit_rad_s)

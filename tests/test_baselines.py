@@ -1,4 +1,5 @@
-"""Thesis baseline controllers: design figures (SPEC section 5), discretisation, policy API."""
+"""Thesis baseline controllers: design figures (chapter 7), discretisation (section 8.1),
+linear closed loop, policy API. The figures are printed by ``python -m baselines.design``."""
 from __future__ import annotations
 
 import pickle
@@ -11,54 +12,34 @@ from scipy import signal
 import baselines
 from baselines.controllers import (
     CONTROLLER_DESIGNS,
-    SERVO_LIMIT_RAD_S,
     BlendedController,
     CascadeController,
-    ControllerDesign,
     discretise,
 )
 from baselines.design import (
-    THESIS_PLANTS,
+    PUBLISHED_DESIGN_FIGURES,
+    design_deviation,
     design_figures,
     discrete_vs_continuous,
+    linear_quintic_errors,
     loop_figures,
-    quintic_stroke,
-    simulate_linear,
     tune_anti_windup,
 )
+from baselines.evaluate import THESIS
+from baselines.policy import observation_signals
+from svdp_gym.constants import CONTROL_PERIOD_S, NOMINAL
 from svdp_gym.observation import INDEX, SCALES, SIZE
+from svdp_gym.parameters import RPM_TO_RAD_S
 
 # --------------------------------------------------------------------------------------
-# Design figures vs SPEC section 5 / chapter 7
+# Design figures vs chapter 7
 # --------------------------------------------------------------------------------------
 
-GM_TOL_DB, PM_TOL_DEG, BW_TOL = 1.5, 5.0, 0.15
+THESIS_TF_TOLERANCES = {"gm": 0.3, "pm": 1.5, "bw": 0.04}
+"""On the thesis' own transfer functions the largest deviations are 0.11 dB (cons- velocity
+GM), 0.89 deg (HP+ velocity PM) and 2.0 % (HP+ velocity crossover)."""
 
-# (design, loop, attribute, published value, kind)
-PUBLISHED = [
-    ("conservative_positive", "velocity", "gain_margin_db", 11.0, "gm"),
-    ("conservative_positive", "velocity", "phase_margin_deg", 57.6, "pm"),
-    ("conservative_positive", "velocity", "bandwidth_rad_s", 18.65, "bw"),
-    ("conservative_positive", "position", "bandwidth_rad_s", 11.54, "bw"),
-    ("conservative_negative", "velocity", "gain_margin_db", 10.0, "gm"),
-    ("conservative_negative", "velocity", "phase_margin_deg", 58.2, "pm"),
-    ("conservative_negative", "velocity", "bandwidth_rad_s", 34.77, "bw"),
-    ("conservative_negative", "position", "gain_margin_db", 10.0, "gm"),  # section 7.2.4
-    ("conservative_negative", "position", "phase_margin_deg", 63.4, "pm"),
-    ("conservative_negative", "position", "bandwidth_rad_s", 17.34, "bw"),
-    ("conservative_negative", "pressure", "gain_crossover_rad_s", 6.1, "bw"),
-    ("conservative_negative", "pressure", "bandwidth_rad_s", 6.2, "bw"),
-    ("high_performance_positive", "velocity", "phase_margin_deg", 52.1, "pm"),
-    ("high_performance_positive", "velocity", "gain_crossover_rad_s", 68.9, "bw"),
-    ("high_performance_positive", "velocity", "bandwidth_rad_s", 108.6, "bw"),
-    ("high_performance_positive", "position", "gain_crossover_rad_s", 10.9, "bw"),
-    ("high_performance_positive", "position", "bandwidth_rad_s", 13.5, "bw"),
-    ("high_performance_negative", "velocity", "phase_margin_deg", 52.1, "pm"),
-    ("high_performance_negative", "velocity", "gain_crossover_rad_s", 111.0, "bw"),
-    ("high_performance_negative", "velocity", "bandwidth_rad_s", 174.3, "bw"),
-    ("high_performance_negative", "position", "gain_crossover_rad_s", 17.4, "bw"),
-    ("high_performance_negative", "pressure", "gain_crossover_rad_s", 17.4, "bw"),
-]
+PUBLISHED = [pytest.param(*row[:5], id=f"{row[0]}-{row[1]}-{row[2]}") for row in PUBLISHED_DESIGN_FIGURES]
 
 
 @pytest.fixture(scope="module")
@@ -66,30 +47,27 @@ def figures():
     return {name: design_figures(name) for name in CONTROLLER_DESIGNS}
 
 
-def assert_matches_published(value: float, published: float, kind: str) -> None:
-    """The issue's tolerances: 1.5 dB on gain margins, 5 deg on phase margins, 15 % on frequencies."""
-    if kind == "gm":
-        assert abs(value - published) <= GM_TOL_DB
-    elif kind == "pm":
-        assert abs(value - published) <= PM_TOL_DEG
-    else:
-        assert abs(value / published - 1.0) <= BW_TOL
+def assert_matches_published(value: float, published: float, kind: str, tolerances: dict[str, float]) -> None:
+    dev = design_deviation(value, published, kind)
+    assert abs(dev) <= tolerances[kind], f"{value:.3f} vs published {published} (deviation {dev:+.3f})"
 
 
 @pytest.mark.parametrize("name,loop,attr,published,kind", PUBLISHED)
 def test_design_figures_match_thesis(figures, name, loop, attr, published, kind):
-    assert_matches_published(getattr(getattr(figures[name], loop), attr), published, kind)
+    assert_matches_published(getattr(getattr(figures[name], loop), attr), published, kind, THESIS_TF_TOLERANCES)
 
 
 @pytest.mark.parametrize("name,wn", [("high_performance_positive", 58.1), ("high_performance_negative", None)])
 def test_active_damping_gives_zeta_0_71(figures, name, wn):
+    """Section 7.3.2: zeta 0.71 at 58.1 rad/s (measured 0.695 / 57.9; HP- 0.706)."""
     f = figures[name]
-    assert abs(f.damped_damping_ratio - 1.0 / np.sqrt(2.0)) < 0.03  # section 7.3.1 design goal
+    assert abs(f.damped_damping_ratio - 1.0 / np.sqrt(2.0)) < 0.03
     if wn is not None:
         assert abs(f.damped_natural_frequency_rad_s / wn - 1.0) < 0.02
 
 
 def test_undamped_plants_match_chapter_5(figures):
+    """Section 5.5: G_s+ 8.07 Hz, zeta 0.11; G_s- 84.2 rad/s, zeta 0.138."""
     assert figures["conservative_positive"].damped_natural_frequency_rad_s == pytest.approx(2 * np.pi * 8.07, rel=0.01)
     assert figures["conservative_positive"].damped_damping_ratio == pytest.approx(0.11, abs=0.01)
     assert figures["conservative_negative"].damped_natural_frequency_rad_s == pytest.approx(84.2, rel=0.01)
@@ -121,27 +99,31 @@ def test_loop_figures_known_case():
 
 @pytest.mark.parametrize("name", list(CONTROLLER_DESIGNS))
 def test_discrete_matches_continuous_below_100_rad_s(name):
+    """Largest errors below 100 rad/s: 0.233 % (cons+) and 0.043 deg (cons-); bound 0.3 %, 0.06 deg."""
     r = discrete_vs_continuous(name, w=np.logspace(-1, 2, 300))
-    assert np.max(np.abs(r["magnitude_ratio_error"])) < 0.02
-    assert np.max(np.abs(r["phase_error_deg"])) < 2.0
+    assert np.max(np.abs(r["magnitude_ratio_error"])) < 0.003
+    assert np.max(np.abs(r["phase_error_deg"])) < 0.06
 
 
 @pytest.mark.parametrize("name", list(CONTROLLER_DESIGNS))
 def test_split_realisation_equals_tustin_of_whole_controller(name):
     d = CONTROLLER_DESIGNS[name]
-    num_z, den_z, _ = signal.cont2discrete((d.velocity_num, d.velocity_den), 1e-3, method="bilinear")
+    num_z, den_z, _ = signal.cont2discrete((d.velocity_num, d.velocity_den), CONTROL_PERIOD_S, method="bilinear")
     parts = discretise(d)
-    z = np.exp(1j * np.logspace(-1, 3.4, 50) * 1e-3)
+    z = np.exp(1j * np.logspace(-1, 3.4, 50) * CONTROL_PERIOD_S)
     whole = np.polyval(np.squeeze(num_z), z) / np.polyval(den_z, z)
-    split = parts.proportional + (np.polyval(*[parts.filter_tf[0]], z) / np.polyval(parts.filter_tf[1], z)) * (
+    split = parts.proportional + (np.polyval(parts.filter_tf[0], z) / np.polyval(parts.filter_tf[1], z)) * (
         np.polyval(parts.integrator_tf[0], z) / np.polyval(parts.integrator_tf[1], z))
     np.testing.assert_allclose(split, whole, rtol=1e-6)
 
 
 def test_eq_8_2_coefficients():
-    d = CONTROLLER_DESIGNS["conservative_positive"]
-    num_z, den_z, _ = signal.cont2discrete((d.velocity_num, d.velocity_den), 1e-3, method="bilinear")
-    np.testing.assert_allclose(np.squeeze(num_z), [1.9e-3, 5.7e-3, 5.7e-3, 1.9e-3], rtol=0.03)
+    """The realisation the controller runs (filter x integrator) has the thesis' eq. (8.2)."""
+    parts = discretise(CONTROLLER_DESIGNS["conservative_positive"])
+    num_z = np.polymul(parts.filter_tf[0], parts.integrator_tf[0])
+    den_z = np.polymul(parts.filter_tf[1], parts.integrator_tf[1])
+    num_z, den_z = num_z / den_z[0], den_z / den_z[0]
+    np.testing.assert_allclose(num_z, [1.9e-3, 5.7e-3, 5.7e-3, 1.9e-3], rtol=0.03)
     np.testing.assert_allclose(den_z, [1.0, -2.9, 2.9, -0.9], atol=0.05)
 
 
@@ -149,24 +131,29 @@ def test_eq_8_2_coefficients():
 # Linear closed loop: feed-forward form, K_t
 # --------------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("blend_s,rms,peak", [(0.8, 16.1, 37.8), (1.0, 11.8, 24.3)])
-def test_conservative_positive_ramp_error_matches_spec_section_4(blend_s, rms, peak):
-    """The thesis' feed-forward (v_ref into the velocity setpoint) gives the SPEC's errors."""
-    x, v = quintic_stroke(blend_s=blend_s)
-    out = simulate_linear(CascadeController(CONTROLLER_DESIGNS["conservative_positive"]), THESIS_PLANTS["positive"], x, v)
-    err = v - out["velocity"]
-    assert 1e3 * np.sqrt(np.mean(err ** 2)) == pytest.approx(rms, rel=0.05)
-    assert 1e3 * np.max(np.abs(err)) == pytest.approx(peak, rel=0.05)
+def test_linear_ramp_error_of_conservative_positive_is_the_thesis_figure():
+    """The thesis' feed-forward (v_ref into the velocity setpoint) on G_s+ (eq. 5.26), the env's
+    0.8 s blend and its window (stroke + 1 s dwell): 15.11 / 37.7 mm/s rms / max against the
+    15.44 / 38 of section 7.1.3 (bound 5 %). The figure pins the blend time: 0.5 s gives
+    24.4 mm/s (+58 %), 1.0 s 11.0 mm/s (-29 %)."""
+    published = THESIS[("conservative", "positive", "quintic")]
+    design = CONTROLLER_DESIGNS["conservative_positive"]
+    m = linear_quintic_errors(design)
+    assert m["rms_velocity_error_mm_s"] == pytest.approx(published["rms_velocity_error_mm_s"], rel=0.05)
+    assert m["max_velocity_error_mm_s"] == pytest.approx(published["max_velocity_error_mm_s"], rel=0.05)
+    for blend_s in (0.5, 1.0):
+        other = linear_quintic_errors(design, blend_s=blend_s)["rms_velocity_error_mm_s"]
+        assert abs(other / published["rms_velocity_error_mm_s"] - 1.0) > 0.2
 
 
-@pytest.mark.parametrize("name,published_nonlinear", [
-    ("conservative_negative", 8.0), ("high_performance_positive", 2.45), ("high_performance_negative", 1.27)])
-def test_linear_errors_below_published_nonlinear(name, published_nonlinear):
-    d = CONTROLLER_DESIGNS[name]
-    sign = 1.0 if d.direction == "positive" else -1.0
-    x, v = quintic_stroke(blend_s=0.8)
-    out = simulate_linear(CascadeController(d), THESIS_PLANTS[d.direction], sign * x, sign * v)
-    assert 1e3 * np.sqrt(np.mean((sign * v - out["velocity"]) ** 2)) < published_nonlinear
+@pytest.mark.parametrize("name,family,direction", [
+    ("conservative_negative", "conservative", "negative"),
+    ("high_performance_positive", "high_performance", "positive"),
+    ("high_performance_negative", "high_performance", "negative")])
+def test_linear_errors_below_published_nonlinear(name, family, direction):
+    """Measured 5.37 / 1.14 / 0.44 mm/s against the thesis' nonlinear 8.00 / 2.45 / 1.27."""
+    published = THESIS[(family, direction, "quintic")]["rms_velocity_error_mm_s"]
+    assert linear_quintic_errors(CONTROLLER_DESIGNS[name])["rms_velocity_error_mm_s"] < 0.8 * published
 
 
 @pytest.mark.parametrize("name", list(CONTROLLER_DESIGNS))
@@ -174,7 +161,7 @@ def test_anti_windup_default_is_near_the_tuned_optimum(name):
     d = CONTROLLER_DESIGNS[name]
     candidates = np.array([0.0, d.anti_windup_gain, *np.geomspace(2e-4, 4e-3, 6)])
     _, rms = tune_anti_windup(d, candidates)
-    assert rms[1] < rms[0]  # anti-windup helps after the saturating step
+    assert rms[1] < 0.97 * rms[0]  # anti-windup helps after the saturating step (measured 6-12 % lower)
     assert rms[1] <= 1.02 * rms.min()
 
 
@@ -272,13 +259,43 @@ def test_pickle_roundtrip_continues_identically(name, direction):
     np.testing.assert_array_equal(s1, s2)
 
 
-def test_servo_limit_and_scaling():
-    policy = baselines.make("conservative", "positive")
+
+def test_action_is_servo_command_over_the_servo_limit():
+    """action[0] = controller command / limit: same rad/s for any limit until it saturates there."""
+    nominal = NOMINAL.servo_speed_limit_rad_s
+    lower = 2000.0 * RPM_TO_RAD_S
+    obs = _obs(1, reference_velocity=0.05)[0]
+    a_nom, _ = baselines.make("conservative", "positive").predict(obs)
+    a_low, _ = baselines.make("conservative", "positive", servo_limit_rad_s=lower).predict(obs)
+    assert 0.0 < abs(a_nom[0]) < 1.0
+    assert a_low[0] * lower == pytest.approx(a_nom[0] * nominal, rel=1e-6)
     obs = _obs(1, reference_velocity=0.25)[0]
+    policy = baselines.make("conservative", "positive")
+    policy.set_servo_limit(lower)
     for _ in range(3000):
-        a, _ = policy.predict(obs)
-    assert a[0] == pytest.approx(1.0)  # 3000 rpm = action 1
-    assert SERVO_LIMIT_RAD_S == pytest.approx(314.159, abs=1e-3)
+        a, state = policy.predict(obs)
+    assert a[0] == pytest.approx(1.0)
+    servo, _, _ = policy.controller.step(observation_signals(obs[None, :]), state, policy.servo_limit_rad_s)
+    assert servo[0] == pytest.approx(lower)
+
+
+def test_per_row_servo_limits_match_single_limit_policies():
+    limits = np.array([2000.0, 3000.0]) * RPM_TO_RAD_S
+    obs = _obs(2, reference_velocity=[0.05, 0.05])
+    policy = baselines.make("high_performance", "full", servo_limit_rad_s=limits)
+    a, _ = policy.predict(obs, episode_start=[True, True])
+    for row, limit in enumerate(limits):
+        single, _ = baselines.make("high_performance", "full", servo_limit_rad_s=limit).predict(
+            obs[row], episode_start=[True])
+        np.testing.assert_allclose(a[row], single, rtol=1e-6)
+    with pytest.raises(ValueError, match="servo_limit_rad_s has 2 entries"):
+        policy.predict(_obs(3))
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, np.nan, np.inf, [[300.0]], []])
+def test_servo_limit_validation(bad):
+    with pytest.raises(ValueError, match="servo_limit_rad_s"):
+        baselines.make("conservative", "positive").set_servo_limit(bad)
 
 
 @pytest.mark.parametrize("name,direction,gain", [
@@ -305,7 +322,7 @@ def test_active_damping_sign_and_bumpless_start():
     # a rising load pressure must reduce the servo speed (injected leakage, eq. 7.19)
     a2, _ = policy.predict(_obs(1, p_piston=9e5, p_rod=2e5)[0])
     d = CONTROLLER_DESIGNS["high_performance_positive"]
-    expected = -d.active_damping_m3_s_pa * 1e5 / d.damping_flow_gain_m3_rad / SERVO_LIMIT_RAD_S
+    expected = -d.active_damping_m3_s_pa * 1e5 / d.damping_flow_gain_m3_rad / policy.servo_limit_rad_s
     assert a2[0] == pytest.approx(expected, rel=1e-3)
 
 
@@ -347,4 +364,3 @@ def test_design_validation():
         replace(d, anti_windup_gain=-1.0)
     with pytest.raises(ValueError, match="design"):
         CascadeController("conservative_positive")
-    assert isinstance(d, ControllerDesign)

@@ -1,5 +1,7 @@
-"""Thesis baselines in the nonlinear env: SB3 compatibility, acceptance vs the thesis
-(SPEC section 5, +-30 %), full-trajectory runs and the section 8.2 noise/chatter finding.
+"""Thesis baselines in the nonlinear env: SB3 compatibility, the servo limit, acceptance vs
+the thesis' simulated figures (sections 7.1.3, 7.2.5, 7.3.2, 7.3.3; +-30 %), full-trajectory
+runs and the section 8.2 noise/chatter finding. The figures are printed by
+``python -m baselines.evaluate``.
 
 The causes of the figures that miss the +-30 % band are worked out in docs/baselines.md;
 those checks are xfail (not loosened) with the short reason below.
@@ -7,14 +9,21 @@ those checks are xfail (not loosened) with the short reason below.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from functools import lru_cache
 
 import gymnasium as gym
+import numpy as np
 import pytest
 
 import baselines
+from baselines.controllers import CONTROLLER_DESIGNS, CascadeController
+from baselines.design import linear_quintic_errors
 from baselines.evaluate import ENV_IDS, THESIS, TOLERANCE, chatter
+from baselines.policy import observation_signals
+from svdp_gym.constants import CONTROL_PERIOD_S
 from svdp_gym.evaluation import evaluate
+from svdp_gym.parameters import RPM_TO_RAD_S, SvdpParameters
 
 DIRECTIONAL = [(f, d) for f in ("conservative", "high_performance") for d in ("positive", "negative")]
 FULL = ["blended", "conservative", "high_performance"]
@@ -65,33 +74,78 @@ def test_blended_runs_whole_full_trajectory(trajectory):
     env.close()
     ep = _result("blended", "full", trajectory).episodes[0]
     assert not ep.terminated and ep.length == n
-    assert ep.metrics["window_duration_s"] == pytest.approx(n * 1e-3, abs=2e-3)
-    # it tracks both strokes about as well as the directional HP sets (0.5-1.2 mm/s on the quintic)
-    limit = 3.0 if trajectory == "quintic" else 30.0
+    assert ep.metrics["window_duration_s"] == pytest.approx(n * CONTROL_PERIOD_S, abs=2 * CONTROL_PERIOD_S)
+    # both strokes as well as the switched HP pair: measured 0.92 mm/s (quintic), 14.66 mm/s (ramp)
+    limit = 1.2 if trajectory == "quintic" else 16.5
     assert ep.metrics["rms_velocity_error_mm_s"] < limit
+
+
+# ----------------------------------------------------------------------------- servo limit
+
+def test_user_set_servo_limit_reaches_the_plant_unscaled():
+    """With a lower servo limit the plant receives exactly the controller's limited command.
+
+    The cons+ set saturates on the positive ramp; at 2000 rpm the saturated reference must be
+    2000 rpm, not 2000 x 2000/3000 rpm as a policy scaling by the nominal limit would send.
+    """
+    limit = 2000.0 * RPM_TO_RAD_S
+    env = gym.make(ENV_IDS["positive"], trajectory="ramp",
+                   params=replace(SvdpParameters(), servo_speed_limit_rad_s=limit))
+    base = env.unwrapped
+    received = []
+    advance = base.plant.advance_period
+
+    def spy(servo_ref, *args):
+        received.append(servo_ref)
+        return advance(servo_ref, *args)
+
+    base.plant.advance_period = spy
+    obs, _ = env.reset(seed=0)
+    assert base.servo_speed_limit_rad_s == limit
+    policy = baselines.make("conservative", "positive")
+    policy.set_servo_limit(base.servo_speed_limit_rad_s)
+    reference = CascadeController(CONTROLLER_DESIGNS["conservative_positive"])
+    state = reference.initial_state(1)
+    commanded = []
+    done, start = False, True
+    while not done:
+        signals = observation_signals(obs[None, :])
+        if start:
+            reference.start(signals, np.ones(1, dtype=bool), state)
+        servo, _, state = reference.step(signals, state, limit)
+        commanded.append(servo[0])
+        action, _ = policy.predict(obs, episode_start=[start])
+        start = False
+        obs, _, terminated, truncated, _ = env.step(action)
+        done = terminated or truncated
+    env.close()
+    received, commanded = np.array(received), np.array(commanded)
+    np.testing.assert_allclose(received, commanded, rtol=1e-6, atol=1e-4)  # float32 action
+    assert np.max(np.abs(received)) == pytest.approx(limit, rel=1e-6)
+    assert np.mean(np.abs(received) >= limit * (1.0 - 1e-6)) > 0.05  # saturated for a while
 
 
 # ----------------------------------------------------------------------------- acceptance
 
-# Checks that miss +-30 % in this env, with the cause documented in docs/baselines.md.
-_FAST_LOOPS = ("our errors equal the thesis' own linear model's (SPEC section 4: cons- 5.9, HP+ 1.2, "
-               "HP- 0.44 mm/s); the thesis' nonlinear runs have 1.5-2.4x more, high-frequency error "
-               "(see docs/baselines.md)")
-_POSITION = ("position error larger than the thesis' while the velocity error is equal or smaller: "
-             "the thesis' e_x/e_v ratio is not reproduced by any trajectory timing (docs/baselines.md)")
-_PRESSURE = ("p_p rises slowly over the stroke here (reconstructed pump maps), so the window rms "
-             "includes the unpressurised start (docs/baselines.md)")
+# Checks that miss +-30 % in this env, with the measured ratio (python -m baselines.evaluate)
+# and the cause worked out in docs/baselines.md.
+_FAST_LOOPS = ("equals the thesis' own linear closed loop on eq. 5.26/5.27 (5.37 / 1.14 / 0.44 mm/s for "
+               "cons- / HP+ / HP-, python -m baselines.design); the thesis' nonlinear runs carry 1.5-2.9x that")
+_POSITION = ("position error above the thesis' while the velocity error is equal or below; the linear model "
+             "gives the same position errors, no blend time fits the thesis' e_x/e_v ratio")
+_PRESSURE = ("p_p rises slowly over the stroke here, so the window rms includes the unpressurised start; "
+             "after p_p first reaches 25 bar the error is 6.1 / 8.4 bar (quintic / ramp)")
 XFAIL = {
-    ("conservative", "negative", "quintic", "rms_velocity_error_mm_s"): _FAST_LOOPS,
-    ("high_performance", "positive", "quintic", "rms_velocity_error_mm_s"): _FAST_LOOPS,
-    ("high_performance", "negative", "quintic", "rms_velocity_error_mm_s"): _FAST_LOOPS,
-    ("conservative", "positive", "quintic", "rms_position_error_mm"): _POSITION,
-    ("conservative", "negative", "quintic", "rms_position_error_mm"): _POSITION,
-    ("conservative", "negative", "ramp", "rms_position_error_mm"): _POSITION + " (borderline: 1.29-1.32)",
-    ("high_performance", "positive", "quintic", "rms_position_error_mm"): _POSITION,
-    ("high_performance", "negative", "quintic", "rms_position_error_mm"): _POSITION,
-    ("conservative", "negative", "quintic", "rms_p_piston_error_to_25bar_bar"): _PRESSURE,
-    ("conservative", "negative", "ramp", "rms_p_piston_error_to_25bar_bar"): _PRESSURE,
+    ("conservative", "negative", "quintic", "rms_velocity_error_mm_s"): "0.69x (5.49 mm/s): " + _FAST_LOOPS,
+    ("high_performance", "positive", "quintic", "rms_velocity_error_mm_s"): "0.46x (1.12 mm/s): " + _FAST_LOOPS,
+    ("high_performance", "negative", "quintic", "rms_velocity_error_mm_s"): "0.44x (0.55 mm/s): " + _FAST_LOOPS,
+    ("conservative", "positive", "quintic", "rms_position_error_mm"): "1.36x (3.66 mm): " + _POSITION,
+    ("conservative", "negative", "quintic", "rms_position_error_mm"): "1.32x (1.28 mm): " + _POSITION,
+    ("conservative", "negative", "ramp", "rms_position_error_mm"): "1.34x (3.30 mm): " + _POSITION,
+    ("high_performance", "positive", "quintic", "rms_position_error_mm"): "1.57x (0.297 mm): " + _POSITION,
+    ("high_performance", "negative", "quintic", "rms_position_error_mm"): "1.53x (0.107 mm): " + _POSITION,
+    ("conservative", "negative", "quintic", "rms_p_piston_error_to_25bar_bar"): "3.42x (12.8 bar): " + _PRESSURE,
+    ("conservative", "negative", "ramp", "rms_p_piston_error_to_25bar_bar"): "2.67x (10.2 bar): " + _PRESSURE,
 }
 RMS_KEYS = ("rms_velocity_error_mm_s", "rms_position_error_mm", "rms_p_piston_error_to_25bar_bar")
 CASES = [
@@ -113,7 +167,18 @@ def test_fast_loops_are_below_not_above_the_thesis():
     never worse (a bug making the controllers perform badly would show up here)."""
     for family, direction in DIRECTIONAL:
         value = _result(family, direction, "quintic").mean()["rms_velocity_error_mm_s"]
-        assert value <= 1.3 * THESIS[(family, direction, "quintic")]["rms_velocity_error_mm_s"]
+        assert value <= (1.0 + TOLERANCE) * THESIS[(family, direction, "quintic")]["rms_velocity_error_mm_s"]
+
+
+@pytest.mark.parametrize("family,direction,low,high", [
+    ("conservative", "positive", 0.95, 1.15), ("conservative", "negative", 0.92, 1.12),
+    ("high_performance", "positive", 0.88, 1.08), ("high_performance", "negative", 1.1, 1.4)])
+def test_env_quintic_errors_track_the_thesis_linear_model(family, direction, low, high):
+    """env / linear closed loop (eq. 5.26, 5.27, same discrete controller, stroke + 1 s dwell):
+    measured 1.045 (cons+), 1.02 (cons-), 0.98 (HP+), 1.25 (HP-)."""
+    env = _result(family, direction, "quintic").mean()["rms_velocity_error_mm_s"]
+    linear = linear_quintic_errors(CONTROLLER_DESIGNS[f"{family}_{direction}"])["rms_velocity_error_mm_s"]
+    assert low <= env / linear <= high, f"env {env:.3f} vs linear {linear:.3f} mm/s"
 
 
 # ----------------------------------------------------------------------------- section 8.2
@@ -127,17 +192,18 @@ def _chatter(family: str, direction: str) -> dict:
 def test_high_performance_chatters_with_sa2_noise_conservative_does_not(direction):
     cons = _chatter("conservative", direction)
     hp = _chatter("high_performance", direction)
-    # the calibrated noise gives the thesis' 5.8 mm/s SA2 error on the noise-free motion ...
+    # the calibrated noise gives the thesis' 5.8 mm/s SA2 error on the noise-free motion (measured 5.83-5.85) ...
     for row in (cons, hp):
-        assert row["open_loop_estimate_mm_s"] == pytest.approx(5.8, rel=0.1)
-    # ... which K_p turns into the thesis' ~166 rpm (HP+: 3000 x 5.8e-3 m/s = 166 rpm)
-    assert hp["open_loop_chatter_rpm"] == pytest.approx(166.0 if direction == "positive" else 152.0, rel=0.1)
-    # in closed loop the HP command chatters by a few hundred rpm, the conservative one not
-    assert 100.0 <= hp["highpass_noisy_rpm"] <= 400.0
-    assert hp["chatter_rpm"] > 3.0 * cons["chatter_rpm"]
-    assert hp["highpass_noisy_rpm"] > 3.0 * max(cons["highpass_noisy_rpm"], 1.0)
-    assert cons["chatter_rpm"] < 30.0
-    # the conservative set keeps tracking, the HP set's error grows by an order of magnitude
-    assert cons["v_noisy"] <= 1.5 * cons["v_clean"]
-    assert hp["v_noisy"] > 5.0 * hp["v_clean"]
-    assert cons["terminated"] == "no"
+        assert row["open_loop_estimate_mm_s"] == pytest.approx(5.8, rel=0.03)
+    # ... which K_p turns into section 8.2's ~166 rpm (HP+: 3000 x 5.8e-3 m/s = 166 rpm; HP-: 2750 x 5.8e-3
+    # = 152 rpm); measured 167 / 153 rpm
+    assert hp["open_loop_chatter_rpm"] == pytest.approx(166.0 if direction == "positive" else 152.0, rel=0.03)
+    # in closed loop the HP command chatters by ~250 rpm (high-pass, measured 248 / 251), the conservative one
+    # by 2 rpm in all
+    assert 190.0 <= hp["highpass_noisy_rpm"] <= 320.0
+    assert hp["chatter_rpm"] > 30.0 * cons["chatter_rpm"]
+    assert cons["chatter_rpm"] < 10.0
+    # the conservative set keeps tracking (measured +0.2 / +0.5 %), the HP set's error grows 33x / 64x
+    assert cons["v_noisy"] <= 1.03 * cons["v_clean"]
+    assert hp["v_noisy"] > 20.0 * hp["v_clean"]
+    assert cons["terminated"] == "no" and hp["terminated"] == "no"
