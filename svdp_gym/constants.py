@@ -26,3 +26,10 @@ ENV_IDS = {
     "svdp_gym/SvDP-Full-v0": "full",
 }
 """Registered env id -> motion direction."""
+
+END_STOP_TOLERANCE_M = 1e-4
+"""The piston is at an end stop within 0.1 mm of 0 or L_c: the env ends the episode there, and a
+reference must stay farther from the stops. The stops are stiff springs
+(components.end_stop_force): at rest under the relief-limited thrust the piston sits F/k =
+0.07-0.11 mm past 0 or L_c, but while the driven chamber cavitates the thrust and so the
+penetration can be far smaller, so 0 itself is not a reliable test."""

@@ -7,13 +7,80 @@ documented ranges from a caller-supplied :class:`numpy.random.Generator`.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Any, Mapping
 
 import numpy as np
 
 RPM_TO_RAD_S = 2.0 * math.pi / 60.0
 BAR_TO_PA = 1e5
+
+PARAMETER_RANGES: Mapping[str, tuple[float, float]] = MappingProxyType({
+    # cylinder and load: a bore of 1.1-36 cm; rod_area_m2 < piston_area_m2 is checked too
+    "piston_area_m2": (1e-4, 0.1),
+    "rod_area_m2": (1e-4, 0.1),
+    # the plant also needs the stroke inside the M_eq / F_g position grid (check_table_coverage)
+    "stroke_m": (0.05, 5.0),
+    "viscous_friction_positive_n_s_m": (0.0, 1e6),
+    "viscous_friction_negative_n_s_m": (0.0, 1e6),
+    "coulomb_friction_n": (0.0, 1e5),
+    "coulomb_velocity_scale_m_s": (1e-5, 0.1),  # > 0: the tanh smoothing divides by it
+    "equivalent_mass_scale": (0.1, 10.0),
+    "end_stop_stiffness_n_m": (1e6, 1e11),  # softer stops let the piston run far past 0 and L_c
+    "end_stop_damping_n_s_m": (0.0, 1e8),
+    # lines and leakage: 1e-10 m^3/(s Pa) is 0.6 l/min per bar, 44x the fitted C_pLeak
+    "leakage_piston_m3_s_pa": (0.0, 1e-10),
+    "leakage_rod_m3_s_pa": (0.0, 1e-10),
+    "line_volume_piston_m3": (1e-5, 0.1),  # > 0: the continuity equations divide by the volumes
+    "line_volume_rod_m3": (1e-5, 0.1),
+    "pump_volume_piston_m3": (1e-6, 1e-2),
+    "pump_volume_rod_m3": (1e-6, 1e-2),
+    # pumps and servo: 1-1000 cm^3/rev; efficiencies +-20 points (figure 2.14 moves them by 2)
+    "displacement_piston_m3_rev": (1e-6, 1e-3),
+    "displacement_rod_m3_rev": (1e-6, 1e-3),
+    "efficiency_offset_piston": (-0.2, 0.2),
+    "efficiency_offset_rod": (-0.2, 0.2),
+    "servo_natural_frequency_rad_s": (2.0 * math.pi * 1.0, 2.0 * math.pi * 1000.0),
+    "servo_damping": (0.01, 5.0),
+    # the plant also needs the limit inside the pump maps' speed grid, 3000 rpm (check_table_coverage)
+    "servo_speed_limit_rad_s": (1.0 * RPM_TO_RAD_S, 10000.0 * RPM_TO_RAD_S),
+    # valves: relief settings of 5-400 bar (the plant also needs them inside the pump maps' pressure grid)
+    "prv_flow_gain_m3_s_pa": (1e-11, 1e-7),
+    "prv_time_constant_s": (1e-4, 1.0),
+    "prv_crack_piston_pa": (5e5, 400e5),
+    "prv_crack_rod_pa": (5e5, 400e5),
+    "pdv_time_constant_s": (1e-4, 1.0),
+    "check_valve_gain": (1e-8, 1e-3),
+    "check_valve_transition_pa": (1.0, 1e5),
+    "spring_check_valve_crack_pa": (0.0, 20e5),
+    "spring_check_valve_time_constant_s": (1e-4, 1.0),
+    # fluid: 1000-30 000 bar oil; eq. (2.19) divides by epsilon_A0, and section 2.1.6 expects it
+    # below 1 %, so 0.01 %-10 %; c_ad from isothermal (1) to the adiabatic exponent of a monatomic gas
+    "oil_bulk_modulus_pa": (1e8, 3e9),
+    "air_content_atm": (1e-4, 0.1),
+    "adiabatic_constant": (1.0, 5.0 / 3.0),
+    "atmospheric_pressure_pa": (5e4, 1.1e5),
+    "bulk_modulus_pressure_floor_pa": (1e2, 1e6),
+    "tank_pressure_pa": (0.0, 10e5),  # gauge; below the relief settings (checked)
+})
+"""Accepted closed range [low, high] of every :class:`SvdpParameters` field, SI units as the
+field names say. Wide physical bounds around the thesis values, not a fit: they refuse
+sign errors, unit slips (bar for Pa, % for fractions, rpm for rad/s) and values the model's
+equations cannot take (a zero volume, zero air, zero smoothing)."""
+
+
+def _checked_real(name: str, value: Any, accepted: tuple[float, float] | None = None) -> float:
+    """``value`` as a float inside ``accepted`` (default: the field's PARAMETER_RANGES entry)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{name} must be a real number (int, float or numpy scalar), got {type(value).__name__}")
+    low, high = PARAMETER_RANGES[name] if accepted is None else accepted
+    number = float(value)
+    if not low <= number <= high:  # False for NaN
+        raise ValueError(f"{name} must be a finite number in [{low:.6g}, {high:.6g}], got {value!r}")
+    return number
 
 
 @dataclass(frozen=True)
@@ -120,18 +187,19 @@ class SvdpParameters:
 
     def __post_init__(self) -> None:
         for field in dataclasses.fields(self):
-            value = getattr(self, field.name)
-            if not isinstance(value, (int, float)) or isinstance(value, bool):
-                raise TypeError(f"{field.name} must be a real number, got {type(value).__name__}")
-            if not math.isfinite(value):
-                raise ValueError(f"{field.name} must be finite, got {value}")
-        offsets = ("efficiency_offset_piston", "efficiency_offset_rod", "tank_pressure_pa")
-        for field in dataclasses.fields(self):
-            if field.name not in offsets and getattr(self, field.name) <= 0.0:
-                raise ValueError(f"{field.name} must be > 0, got {getattr(self, field.name)}")
-        for name in offsets[:2]:
-            if not -0.2 <= getattr(self, name) <= 0.2:
-                raise ValueError(f"{name} must be within [-0.2, 0.2], got {getattr(self, name)}")
+            object.__setattr__(self, field.name, _checked_real(field.name, getattr(self, field.name)))
+        if not self.rod_area_m2 < self.piston_area_m2:
+            raise ValueError(
+                f"rod_area_m2 (the annulus area A_r) must be smaller than piston_area_m2 = {self.piston_area_m2}, "
+                f"got {self.rod_area_m2}"
+            )
+        floor = self.tank_pressure_pa + self.spring_check_valve_crack_pa
+        for name in ("prv_crack_piston_pa", "prv_crack_rod_pa"):
+            if not getattr(self, name) > floor:
+                raise ValueError(
+                    f"{name} must exceed the anti-cavitation floor tank_pressure_pa + spring_check_valve_crack_pa "
+                    f"= {floor} Pa, got {getattr(self, name)}"
+                )
 
     @property
     def area_ratio(self) -> float:
@@ -139,11 +207,41 @@ class SvdpParameters:
         return self.rod_area_m2 / self.piston_area_m2
 
 
+def check_table_coverage(params: SvdpParameters, tables: Any) -> None:
+    """Refuse parameters that reach outside the lookup tables (``svdp_gym.tables.LookupTables``).
+
+    Why: the tables are clamped at their grid ends, so a stroke longer than the M_eq / F_g
+    position grid, a servo limit beyond the pump maps' speed grid or a relief setting above
+    their pressure grid would run on held end values without a word. The tables are passed
+    in (not imported) because ``tools/build_tables.py`` builds them from SvdpParameters.
+    """
+    if not isinstance(params, SvdpParameters):
+        raise TypeError(f"params must be SvdpParameters, got {type(params).__name__}")
+    position_end = float(tables.position_grid_m[-1])
+    speed_end = float(tables.pump_speed_grid_rad_s[-1])
+    pressure_end = float(tables.pump_dp_grid_pa[-1])
+    limits = (
+        ("stroke_m", position_end, "the M_eq and F_g tables' position grid"),
+        ("servo_speed_limit_rad_s", speed_end, "the pump efficiency maps' speed grid"),
+        ("prv_crack_piston_pa", pressure_end, "the pump efficiency maps' pressure grid"),
+        ("prv_crack_rod_pa", pressure_end, "the pump efficiency maps' pressure grid"),
+    )
+    for name, end, grid in limits:
+        low = PARAMETER_RANGES[name][0]
+        value = getattr(params, name)
+        if value > end * (1.0 + 1e-6):  # float32 copies of the grid end pass
+            raise ValueError(f"{name} must be in [{low:.6g}, {end:.6g}] ({grid} ends at {end:.6g}), got {value!r}")
+
+
 @dataclass(frozen=True)
 class RandomizationRanges:
     """Ranges of :func:`randomize`, all uniform. Sources: figure 2.14 (+-2 % efficiency),
     section 2.2.1 (loaded servo 80-100 Hz, zeta 0.35-0.65), section 2.1.6 (air content below
-    1 %); mass and friction ranges are engineering margins on the fitted values."""
+    1 %); mass and friction ranges are engineering margins on the fitted values.
+
+    Each field is a (low, high) pair with low <= high inside the accepted range of the
+    parameter it draws (:data:`PARAMETER_RANGES`; ``friction_scale`` in [0, 5], a factor on
+    the three friction coefficients, ``servo_natural_frequency_hz`` in Hz)."""
 
     efficiency_offset: tuple[float, float] = (-0.02, 0.02)
     equivalent_mass_scale: tuple[float, float] = (0.9, 1.1)
@@ -152,13 +250,83 @@ class RandomizationRanges:
     servo_natural_frequency_hz: tuple[float, float] = (80.0, 100.0)
     servo_damping: tuple[float, float] = (0.35, 0.65)
 
+    def __post_init__(self) -> None:
+        for field in dataclasses.fields(self):
+            object.__setattr__(self, field.name, _checked_pair(field.name, getattr(self, field.name)))
+
+
+FRICTION_SCALE_RANGE = (0.0, 5.0)
+"""Accepted range of ``RandomizationRanges.friction_scale``."""
+
+_RANGE_TARGETS: Mapping[str, tuple[float, float]] = MappingProxyType({
+    "efficiency_offset": PARAMETER_RANGES["efficiency_offset_piston"],
+    "equivalent_mass_scale": PARAMETER_RANGES["equivalent_mass_scale"],
+    "air_content_atm": PARAMETER_RANGES["air_content_atm"],
+    "friction_scale": FRICTION_SCALE_RANGE,
+    "servo_natural_frequency_hz": tuple(w / (2.0 * math.pi) for w in PARAMETER_RANGES["servo_natural_frequency_rad_s"]),
+    "servo_damping": PARAMETER_RANGES["servo_damping"],
+})
+
+
+def _checked_pair(name: str, value: Any) -> tuple[float, float]:
+    if isinstance(value, (str, bytes)) or not isinstance(value, (tuple, list, np.ndarray)) or len(value) != 2:
+        raise TypeError(f"{name} must be a (low, high) pair of real numbers, got {value!r}")
+    accepted = _RANGE_TARGETS[name]
+    low, high = (_checked_real(name, v, accepted) for v in value)
+    if low > high:
+        raise ValueError(f"{name} must have low <= high (each in [{accepted[0]:.6g}, {accepted[1]:.6g}]), got {value!r}")
+    return (low, high)
+
+
+def _variant(params: SvdpParameters, ranges: RandomizationRanges, end: int) -> dict[str, float]:
+    """The replacements :func:`randomize` makes when every draw lands on ``end`` (0: low, 1: high)."""
+    friction = ranges.friction_scale[end]
+    return dict(
+        efficiency_offset_piston=ranges.efficiency_offset[end],
+        efficiency_offset_rod=ranges.efficiency_offset[end],
+        equivalent_mass_scale=ranges.equivalent_mass_scale[end],
+        air_content_atm=ranges.air_content_atm[end],
+        viscous_friction_positive_n_s_m=params.viscous_friction_positive_n_s_m * friction,
+        viscous_friction_negative_n_s_m=params.viscous_friction_negative_n_s_m * friction,
+        coulomb_friction_n=params.coulomb_friction_n * friction,
+        servo_natural_frequency_rad_s=2.0 * math.pi * ranges.servo_natural_frequency_hz[end],
+        servo_damping=ranges.servo_damping[end],
+    )
+
+
+def check_randomization(params: SvdpParameters, ranges: RandomizationRanges) -> None:
+    """Refuse ``ranges`` whose draws could give invalid parameters on top of ``params``.
+
+    Every drawn field moves monotonically with its range ends and no cross-field check
+    involves them, so both all-low and all-high variants being valid covers every draw.
+    """
+    if not isinstance(params, SvdpParameters):
+        raise TypeError(f"params must be SvdpParameters, got {type(params).__name__}")
+    if not isinstance(ranges, RandomizationRanges):
+        raise TypeError(f"ranges must be RandomizationRanges, got {type(ranges).__name__}")
+    _check_ends(params, ranges)
+
+
+@functools.lru_cache(maxsize=32)
+def _check_ends(params: SvdpParameters, ranges: RandomizationRanges) -> None:
+    """Cached: :func:`randomize` checks at every reset."""
+    for end in (0, 1):
+        try:
+            dataclasses.replace(params, **_variant(params, ranges, end))
+        except ValueError as exc:
+            raise ValueError(f"ranges give invalid parameters at their {('low', 'high')[end]} ends: {exc}") from None
+
 
 def randomize(
     params: SvdpParameters, rng: np.random.Generator, ranges: RandomizationRanges = RandomizationRanges()
 ) -> SvdpParameters:
-    """A variant of ``params`` drawn uniformly over ``ranges`` (independent pump offsets)."""
+    """A variant of ``params`` drawn uniformly over ``ranges`` (independent pump offsets).
+
+    The arguments are checked before anything is drawn, so a refused call leaves ``rng`` as it was.
+    """
     if not isinstance(rng, np.random.Generator):
         raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+    check_randomization(params, ranges)
     friction = rng.uniform(*ranges.friction_scale)
     return dataclasses.replace(
         params,

@@ -43,15 +43,27 @@ Reproduce with:
 VELOCITY_SOURCES = ("sa2", "true")
 
 
+FILTER_CUTOFF_RANGE_RAD_S = (1.0, 3000.0)
+"""Accepted cut-off of the velocity low-pass (0 switches it off): below the 3142 rad/s Nyquist
+frequency of the 1 kHz sampling."""
+
+
 @dataclass(frozen=True)
 class SensorConfig:
-    """Position-sensor noise and the SA2 estimator of eq. (8.5).
+    """Position-sensor noise, the SA2 estimator of eq. (8.5) and an optional low-pass on its output.
 
-    position_noise_std_m: white Gaussian noise on the measured position (0 = ideal sensor).
-    delta_m_s2: the SA2 design parameter delta (an acceleration bound, see module docs).
-    k1, k2: the fixed SA2 coefficients 1.5 and 1.1 of eq. (8.5).
+    position_noise_std_m: white Gaussian noise on the measured position, [0, 0.01] m (0 = ideal sensor).
+    delta_m_s2: the SA2 design parameter delta (an acceleration bound, see module docs), (0, 1e4].
+    k1, k2: the fixed SA2 coefficients 1.5 and 1.1 of eq. (8.5), each in (0, 100].
+    sample_time_s: the SA2 (and filter) step; must be the control period, since the env runs
+    the sensor once per 1 ms period (chapter 8's 1 kHz PLC), and a different step would
+    integrate eq. (8.5) with a period the measurements do not have.
     velocity_source: "sa2" (the rig's estimate) or "true" (the perfect velocity signal the
     high-performance designs of section 7.3 assume).
+    velocity_filter_cutoff_rad_s: cut-off of a second-order low-pass on the SA2 estimate
+    (section 8.2 places the rig's at 500 rad/s), 0 = none, else in [1, 3000] rad/s; "sa2" only.
+    velocity_filter_damping: its damping ratio, [0.1, 5]; the default 1/sqrt(2) (Butterworth)
+    puts the -3 dB point at the cut-off.
     """
 
     position_noise_std_m: float = SA2_CALIBRATED_NOISE_STD_M
@@ -60,15 +72,46 @@ class SensorConfig:
     k2: float = 1.1
     sample_time_s: float = CONTROL_PERIOD_S
     velocity_source: str = "sa2"
+    velocity_filter_cutoff_rad_s: float = 0.0
+    velocity_filter_damping: float = 1.0 / math.sqrt(2.0)
 
     def __post_init__(self) -> None:
-        _real("position_noise_std_m", self.position_noise_std_m, lower=0.0, upper=1e-2, allow_lower=True)
-        _real("delta_m_s2", self.delta_m_s2, lower=0.0, upper=1e4)
-        _real("k1", self.k1, lower=0.0, upper=100.0)
-        _real("k2", self.k2, lower=0.0, upper=100.0)
-        _real("sample_time_s", self.sample_time_s, lower=0.0, upper=0.1)
+        checked = {
+            "position_noise_std_m": _real("position_noise_std_m", self.position_noise_std_m, lower=0.0, upper=1e-2,
+                                          allow_lower=True),
+            "delta_m_s2": _real("delta_m_s2", self.delta_m_s2, lower=0.0, upper=1e4),
+            "k1": _real("k1", self.k1, lower=0.0, upper=100.0),
+            "k2": _real("k2", self.k2, lower=0.0, upper=100.0),
+            "sample_time_s": _real("sample_time_s", self.sample_time_s, lower=0.0, upper=0.1),
+            "velocity_filter_cutoff_rad_s": _real("velocity_filter_cutoff_rad_s", self.velocity_filter_cutoff_rad_s,
+                                                  lower=0.0, upper=FILTER_CUTOFF_RANGE_RAD_S[1], allow_lower=True),
+            "velocity_filter_damping": _real("velocity_filter_damping", self.velocity_filter_damping,
+                                             lower=0.1, upper=5.0, allow_lower=True),
+        }
+        if abs(checked["sample_time_s"] - CONTROL_PERIOD_S) > 1e-6 * CONTROL_PERIOD_S:
+            raise ValueError(
+                f"sample_time_s must be the control period {CONTROL_PERIOD_S} s (the env runs the sensor once per "
+                f"period), got {self.sample_time_s}"
+            )
+        checked["sample_time_s"] = CONTROL_PERIOD_S  # a float32 copy of it steps with the exact period
+        cutoff = checked["velocity_filter_cutoff_rad_s"]
+        if 0.0 < cutoff < FILTER_CUTOFF_RANGE_RAD_S[0]:
+            raise ValueError(
+                f"velocity_filter_cutoff_rad_s must be 0 (no filter) or in [{FILTER_CUTOFF_RANGE_RAD_S[0]}, "
+                f"{FILTER_CUTOFF_RANGE_RAD_S[1]}] rad/s, got {self.velocity_filter_cutoff_rad_s}"
+            )
+        if not isinstance(self.velocity_source, str):
+            raise TypeError(f"velocity_source must be a str, one of {VELOCITY_SOURCES}, got "
+                            f"{type(self.velocity_source).__name__}")
         if self.velocity_source not in VELOCITY_SOURCES:
             raise ValueError(f"velocity_source must be one of {VELOCITY_SOURCES}, got {self.velocity_source!r}")
+        if cutoff > 0.0 and self.velocity_source != "sa2":
+            raise ValueError(
+                f"velocity_filter_cutoff_rad_s filters the SA2 estimate: it must be 0 with velocity_source="
+                f"{self.velocity_source!r}, got {cutoff}"
+            )
+        for name, value in checked.items():
+            object.__setattr__(self, name, value)
 
     @classmethod
     def ideal(cls) -> "SensorConfig":
@@ -77,7 +120,7 @@ class SensorConfig:
 
 
 def _real(name: str, value: Any, *, lower: float, upper: float, allow_lower: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
     v = float(value)
     low_ok = v >= lower if allow_lower else v > lower
@@ -85,6 +128,50 @@ def _real(name: str, value: Any, *, lower: float, upper: float, allow_lower: boo
         bracket = "[" if allow_lower else "("
         raise ValueError(f"{name} must be in {bracket}{lower}, {upper}], got {value}")
     return v
+
+
+class LowPass2:
+    """Second-order low-pass w^2 / (s^2 + 2 zeta w s + w^2), discretised with Tustin (eq. 8.1) as
+    the rig's PLC filters were (section 8.1); transposed direct form II, plain floats."""
+
+    __slots__ = ("_b0", "_b1", "_b2", "_a1", "_a2", "_s1", "_s2")
+
+    def __init__(self, cutoff_rad_s: float, damping: float, sample_time_s: float = CONTROL_PERIOD_S) -> None:
+        ts = _real("sample_time_s", sample_time_s, lower=0.0, upper=0.1)
+        w = _real("cutoff_rad_s", cutoff_rad_s, lower=0.0, upper=math.pi / ts)  # below Nyquist
+        zeta = _real("damping", damping, lower=0.0, upper=100.0)
+        k = 2.0 / ts
+        a0 = k * k + 2.0 * zeta * w * k + w * w
+        self._b0 = w * w / a0
+        self._b1 = 2.0 * self._b0
+        self._b2 = self._b0
+        self._a1 = (2.0 * w * w - 2.0 * k * k) / a0
+        self._a2 = (k * k - 2.0 * zeta * w * k + w * w) / a0
+        self.reset(0.0)
+
+    def reset(self, value: float) -> None:
+        """Steady state at ``value`` (input = output = value)."""
+        self._s1 = (1.0 - self._b0) * value
+        self._s2 = (self._b2 - self._a2) * value
+
+    def update(self, value: float) -> float:
+        y = self._b0 * value + self._s1
+        self._s1 = self._b1 * value - self._a1 * y + self._s2
+        self._s2 = self._b2 * value - self._a2 * y
+        return y
+
+    def __getstate__(self) -> tuple[float, ...]:
+        return (self._b0, self._b1, self._b2, self._a1, self._a2, self._s1, self._s2)
+
+    def __setstate__(self, state: tuple[float, ...]) -> None:
+        self._b0, self._b1, self._b2, self._a1, self._a2, self._s1, self._s2 = state
+
+
+def velocity_filter(config: SensorConfig) -> LowPass2 | None:
+    """The configured low-pass on the SA2 estimate, or None without one."""
+    if config.velocity_filter_cutoff_rad_s == 0.0:
+        return None
+    return LowPass2(config.velocity_filter_cutoff_rad_s, config.velocity_filter_damping, config.sample_time_s)
 
 
 class SA2Differentiator:
@@ -152,7 +239,7 @@ class SA2Differentiator:
 class PositionSensor:
     """Noisy position measurement plus the configured velocity signal, one call per step."""
 
-    __slots__ = ("config", "_std", "_use_sa2", "sa2")
+    __slots__ = ("config", "_std", "_use_sa2", "sa2", "filter")
 
     def __init__(self, config: SensorConfig | None = None) -> None:
         self.config = SensorConfig() if config is None else config
@@ -161,24 +248,29 @@ class PositionSensor:
         self._std = self.config.position_noise_std_m
         self._use_sa2 = self.config.velocity_source == "sa2"
         self.sa2 = SA2Differentiator(self.config)
+        self.filter = velocity_filter(self.config)
 
     def reset(self, position_m: float, velocity_m_s: float = 0.0) -> None:
-        """Restart the estimator on the true initial state (the rig starts at rest)."""
+        """Restart the estimator (and its filter) on the true initial state (the rig starts at rest)."""
         self.sa2.reset(position_m, velocity_m_s)
+        if self.filter is not None:
+            self.filter.reset(float(velocity_m_s))
 
     def measure(
         self, position_m: float, velocity_m_s: float, rng: np.random.Generator
     ) -> tuple[float, float]:
         """(measured position, velocity signal) from the true state; draws one normal if noisy."""
         x = position_m + self._std * rng.standard_normal() if self._std > 0.0 else position_m
-        v = self.sa2.update(x) if self._use_sa2 else velocity_m_s
-        return x, v
+        if not self._use_sa2:
+            return x, velocity_m_s
+        v = self.sa2.update(x)
+        return x, (v if self.filter is None else self.filter.update(v))
 
-    def __getstate__(self) -> tuple[SensorConfig, SA2Differentiator]:
-        return (self.config, self.sa2)
+    def __getstate__(self) -> tuple[SensorConfig, SA2Differentiator, LowPass2 | None]:
+        return (self.config, self.sa2, self.filter)
 
-    def __setstate__(self, state: tuple[SensorConfig, SA2Differentiator]) -> None:
-        self.config, self.sa2 = state
+    def __setstate__(self, state: tuple[SensorConfig, SA2Differentiator, LowPass2 | None]) -> None:
+        self.config, self.sa2, self.filter = state
         self._std = self.config.position_noise_std_m
         self._use_sa2 = self.config.velocity_source == "sa2"
 
@@ -189,20 +281,31 @@ def sa2_velocity_rms_error(
     config: SensorConfig | None = None,
     seed: int = 0,
 ) -> float:
-    """RMS of (SA2 estimate - reference velocity) over the whole trajectory, in m/s.
+    """RMS of (velocity estimate - reference velocity) over the whole trajectory, in m/s.
 
-    The estimator is fed the trajectory's own position plus N(0, noise_std_m^2) noise
-    drawn from ``np.random.default_rng(seed)``, and starts on the first position at rest.
+    The estimate is SA2's, passed through the config's low-pass if it has one. The estimator
+    is fed the trajectory's own position plus N(0, noise_std_m^2) noise drawn from
+    ``np.random.default_rng(seed)``, and starts on the first position at rest.
     """
     _real("noise_std_m", noise_std_m, lower=0.0, upper=1e-2, allow_lower=True)
     traj = quintic(1) if trajectory is None else trajectory
     if not isinstance(traj, Trajectory):
         raise TypeError(f"trajectory must be a Trajectory, got {type(traj).__name__}")
-    sa2 = SA2Differentiator(config, float(traj.position_m[0]))
+    cfg = SensorConfig() if config is None else config
+    if not isinstance(cfg, SensorConfig):
+        raise TypeError(f"config must be a SensorConfig, got {type(cfg).__name__}")
+    if abs(traj.dt_s - cfg.sample_time_s) > 1e-9 * cfg.sample_time_s:
+        raise ValueError(f"trajectory.dt_s must equal the sensor's sample_time_s {cfg.sample_time_s} s, got {traj.dt_s}")
+    sa2 = SA2Differentiator(cfg, float(traj.position_m[0]))
     noise = np.random.default_rng(seed).standard_normal(len(traj)) * float(noise_std_m)
     measured = (traj.position_m + noise).tolist()
     update = sa2.update
-    est = np.fromiter((update(x) for x in measured), dtype=np.float64, count=len(measured))
+    lowpass = velocity_filter(cfg)
+    if lowpass is None:
+        est = np.fromiter((update(x) for x in measured), dtype=np.float64, count=len(measured))
+    else:
+        smooth = lowpass.update
+        est = np.fromiter((smooth(update(x)) for x in measured), dtype=np.float64, count=len(measured))
     return float(np.sqrt(np.mean((est - traj.velocity_m_s) ** 2)))
 
 

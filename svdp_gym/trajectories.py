@@ -39,7 +39,7 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from svdp_gym.constants import CONTROL_PERIOD_S, NOMINAL
+from svdp_gym.constants import CONTROL_PERIOD_S, END_STOP_TOLERANCE_M, NOMINAL
 
 CRUISE_SPEED_M_S = 0.1875
 """2500 rpm * 28 cm^3/rev / 6.2e-3 m^2 at 100 % efficiency (chapter 4)."""
@@ -187,6 +187,15 @@ def _check_direction(direction: Any, accepted: tuple[int, ...] = (1, -1)) -> int
     return int(direction)
 
 
+def _first_sign(direction: int, start: str | None) -> int:
+    """Sign of the first stroke: the direction's own unless ``start`` names the other end."""
+    if start is None:
+        return direction
+    if start not in STARTS:
+        raise ValueError(f"start must be one of {STARTS} or None, got {start!r}")
+    return 1 if start == "100mm" else -1
+
+
 def _smoothstep(u: np.ndarray) -> np.ndarray:
     u = np.clip(u, 0.0, 1.0)
     return u**3 * (10.0 - 15.0 * u + 6.0 * u * u)
@@ -276,12 +285,15 @@ def _build(
         name = f"full_{kind}_{'100mm' if first_sign > 0 else '650mm'}"
     else:
         name = f"{'positive' if direction > 0 else 'negative'}_{kind}"
+        if direction != first_sign:
+            name += f"_from_{'100mm' if first_sign > 0 else '650mm'}"
     return Trajectory(t, pos, vel, acc, window, direction, name, dt_s)
 
 
 def quintic(
     direction: int,
     *,
+    start: str | None = None,
     blend_time_s: float = BLEND_TIME_S,
     initial_dwell_s: float = INITIAL_DWELL_S,
     middle_dwell_s: float = MIDDLE_DWELL_S,
@@ -295,10 +307,14 @@ def quintic(
 
     Each stroke: smoothstep blend 0 -> v, cruise, blend v -> 0, exactly high - low long.
     The evaluation window is the direction's stroke plus the dwell after it.
+    start: None for the direction's own start; the other one ("650mm" for +1, "100mm" for
+    -1) gives the other direction's trajectory, still evaluated on this direction's stroke
+    (now the second one), as section 8.3.1 tests the positive controller on the trajectory
+    from 650 mm (name ``positive_quintic_from_650mm``).
     """
     d = _check_direction(direction)
     return _build(
-        "quintic", d, d, blend_time_s=blend_time_s, initial_dwell_s=initial_dwell_s,
+        "quintic", _first_sign(d, start), d, blend_time_s=blend_time_s, initial_dwell_s=initial_dwell_s,
         middle_dwell_s=middle_dwell_s, final_dwell_s=final_dwell_s,
         cruise_speed_m_s=cruise_speed_m_s, low_m=low_m, high_m=high_m, dt_s=dt_s,
     )
@@ -307,6 +323,7 @@ def quintic(
 def ramp(
     direction: int,
     *,
+    start: str | None = None,
     initial_dwell_s: float = INITIAL_DWELL_S,
     middle_dwell_s: float = MIDDLE_DWELL_S,
     final_dwell_s: float = FINAL_DWELL_S,
@@ -315,10 +332,11 @@ def ramp(
     high_m: float = HIGH_M,
     dt_s: float = CONTROL_PERIOD_S,
 ) -> Trajectory:
-    """Ramp trajectory: the quintic strokes with velocity steps; reported acceleration is 0."""
+    """Ramp trajectory: the quintic strokes with velocity steps; reported acceleration is 0.
+    ``start`` as for :func:`quintic`."""
     d = _check_direction(direction)
     return _build(
-        "ramp", d, d, blend_time_s=0.0, initial_dwell_s=initial_dwell_s,
+        "ramp", _first_sign(d, start), d, blend_time_s=0.0, initial_dwell_s=initial_dwell_s,
         middle_dwell_s=middle_dwell_s, final_dwell_s=final_dwell_s,
         cruise_speed_m_s=cruise_speed_m_s, low_m=low_m, high_m=high_m, dt_s=dt_s,
     )
@@ -411,14 +429,23 @@ def from_callable(
     grid = np.arange(n) * dt_s
     values = np.empty((n, 3))
     for k, tk in enumerate(grid):
-        out = fn(float(tk))
-        if len(out) != 3:
-            raise ValueError(f"fn(t) must return (position, velocity, acceleration), got {len(out)} values")
-        values[k] = out
+        values[k] = _callable_sample(fn(float(tk)), float(tk))
     return Trajectory(
         grid, values[:, 0], values[:, 1], values[:, 2], (0, n),
         _check_direction(direction, (-1, 0, 1)), name, dt_s,
     )
+
+
+def _callable_sample(out: Any, t: float) -> tuple[float, float, float]:
+    """fn(t)'s value as three floats, or a TypeError that says what fn must return."""
+    expected = "fn(t) must return a sequence (position_m, velocity_m_s, acceleration_m_s2) of 3 real numbers"
+    if isinstance(out, (str, bytes, Mapping)) or not isinstance(out, (tuple, list, np.ndarray)):
+        raise TypeError(f"{expected}, got {type(out).__name__} {out!r} at t = {t} s")
+    if (isinstance(out, np.ndarray) and out.ndim != 1) or len(out) != 3:
+        raise TypeError(f"{expected}, got {np.shape(out)} values at t = {t} s")
+    if any(isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)) for v in out):
+        raise TypeError(f"{expected}, got {out!r} at t = {t} s")
+    return (float(out[0]), float(out[1]), float(out[2]))
 
 
 def _as_1d(name: str, value: Any) -> np.ndarray:
@@ -436,16 +463,60 @@ def _as_1d(name: str, value: Any) -> np.ndarray:
 _ARRAY_KEYS = ("time_s", "position_m", "velocity_m_s", "acceleration_m_s2", "dt_s")
 
 
-def make_trajectory(spec: Any, direction: int, start: str | None = None) -> Trajectory:
-    """Build the episode reference from a config value.
+def _from_mapping(spec: Mapping[str, Any], direction: int) -> Trajectory:
+    """A dict spec resampled onto the control period: its ``dt_s`` is the spacing of the user's
+    own samples (time_s = k dt_s when time_s is left out), never the env's period."""
+    unknown = set(spec) - set(_ARRAY_KEYS)
+    if unknown or "position_m" not in spec or not ({"time_s", "dt_s"} & set(spec)):
+        raise ValueError(
+            f"a dict spec needs position_m and time_s or dt_s (the spacing of its samples), optional keys "
+            f"velocity_m_s, acceleration_m_s2; got {sorted(map(str, spec))}"
+        )
+    arrays = {key: spec[key] for key in _ARRAY_KEYS[:4] if key in spec}
+    if "dt_s" in spec:
+        spacing = _check_positive_float("dt_s", spec["dt_s"])
+        if "time_s" in spec:
+            t = _as_1d("time_s", spec["time_s"])
+            if np.max(np.abs(np.diff(t) - spacing)) > 1e-6 * spacing:
+                raise ValueError(
+                    f"dt_s = {spacing} s is the spacing of the dict's samples, but time_s is not spaced by it: "
+                    "give time_s or dt_s, or both in agreement"
+                )
+        else:
+            n = _as_1d("position_m", spec["position_m"]).size
+            arrays["time_s"] = np.arange(n) * spacing
+    return from_arrays(**arrays, dt_s=CONTROL_PERIOD_S, direction=direction)
 
-    spec: "quintic" | "ramp" | a Trajectory | (fn, duration_s) | a dict with time_s,
-    position_m and optionally velocity_m_s, acceleration_m_s2, dt_s. direction +1 / -1
-    selects the positive / negative trajectory, 0 the full one (both directions).
-    start: "100mm" or "650mm"; for the full trajectory it picks the start (default
-    "100mm"), for +1 / -1 it must match (100mm / 650mm) if given, and for user
+
+def check_end_stop_margin(traj: Trajectory, stroke_m: float = NOMINAL.stroke_m) -> None:
+    """Refuse a reference that comes within END_STOP_TOLERANCE_M of 0 or ``stroke_m``, where
+    the env ends the episode (tracking it exactly would terminate)."""
+    stroke = _check_positive_float("stroke_m", stroke_m)
+    low, high = END_STOP_TOLERANCE_M, stroke - END_STOP_TOLERANCE_M
+    x_min, x_max = float(traj.position_m.min()), float(traj.position_m.max())
+    if not (low < x_min and x_max < high):
+        raise ValueError(
+            f"position_m must stay more than {END_STOP_TOLERANCE_M * 1e3:.1f} mm from the end stops, inside "
+            f"({low:.4f}, {high:.4f}) m for the stroke {stroke} m (the env ends the episode at an end stop); "
+            f"got [{x_min:.5f}, {x_max:.5f}] m"
+        )
+
+
+def make_trajectory(spec: Any, direction: int, start: str | None = None,
+                    stroke_m: float = NOMINAL.stroke_m) -> Trajectory:
+    """Build the episode reference from a config value, on the 1 ms control period.
+
+    spec: "quintic" | "ramp" | a Trajectory | (fn, duration_s) | a dict with position_m,
+    time_s and / or dt_s (the spacing of its samples) and optionally velocity_m_s,
+    acceleration_m_s2. A dict is resampled onto the control period (:func:`from_arrays`);
+    a Trajectory must already be on it (its samples are played one per period).
+    direction +1 / -1 selects the positive / negative trajectory, 0 the full one (both
+    directions). start: "100mm" or "650mm"; for the full trajectory it picks the start
+    (default "100mm"), for +1 / -1 it must match (100mm / 650mm) if given, and for user
     trajectories it is checked against the first position (1 mm tolerance).
     A Trajectory keeps its own direction; passing a different one raises ValueError.
+    stroke_m: the episode's stroke; every reference position must stay more than
+    END_STOP_TOLERANCE_M from 0 and stroke_m (:func:`check_end_stop_margin`).
     """
     d = _check_direction(direction, (-1, 0, 1))
     if start is not None and start not in STARTS:
@@ -454,24 +525,30 @@ def make_trajectory(spec: Any, direction: int, start: str | None = None) -> Traj
         if spec not in KINDS:
             raise ValueError(f"spec must be one of {KINDS}, a Trajectory, (fn, duration_s) or a dict; got {spec!r}")
         if d == 0:
-            return full(spec, start or "100mm")
-        expected = "100mm" if d > 0 else "650mm"
-        if start is not None and start != expected:
-            raise ValueError(f"direction {d:+d} starts at {expected}, got start={start!r}")
-        return quintic(d) if spec == "quintic" else ramp(d)
+            traj = full(spec, start or "100mm")
+        else:
+            expected = "100mm" if d > 0 else "650mm"
+            if start is not None and start != expected:
+                raise ValueError(f"direction {d:+d} starts at {expected}, got start={start!r}")
+            traj = quintic(d) if spec == "quintic" else ramp(d)
+        check_end_stop_margin(traj, stroke_m)
+        return traj
     if isinstance(spec, Trajectory):
         if spec.direction != d:
             raise ValueError(f"direction {d} does not match the Trajectory's direction {spec.direction}")
+        if abs(spec.dt_s - CONTROL_PERIOD_S) > 1e-9 * CONTROL_PERIOD_S:
+            raise ValueError(
+                f"the Trajectory's dt_s must be the control period {CONTROL_PERIOD_S} s (one sample per period), "
+                f"got {spec.dt_s} s; resample it with from_arrays(traj.time_s, traj.position_m, "
+                "traj.velocity_m_s, traj.acceleration_m_s2)"
+            )
         traj = spec
     elif isinstance(spec, tuple):
         if len(spec) != 2 or not callable(spec[0]):
             raise TypeError("a callable spec must be given as (fn, duration_s)")
         traj = from_callable(spec[0], spec[1], direction=d)
     elif isinstance(spec, Mapping):
-        unknown = set(spec) - set(_ARRAY_KEYS)
-        if unknown or "time_s" not in spec or "position_m" not in spec:
-            raise ValueError(f"a dict spec needs time_s and position_m, optional keys {_ARRAY_KEYS[2:]}; got {sorted(spec)}")
-        traj = from_arrays(**spec, direction=d)
+        traj = _from_mapping(spec, d)
     elif callable(spec):
         raise TypeError("a callable spec must be given as (fn, duration_s)")
     else:
@@ -482,4 +559,5 @@ def make_trajectory(spec: Any, direction: int, start: str | None = None) -> Traj
         x0 = 0.100 if start == "100mm" else 0.650
         if abs(traj.position_m[0] - x0) > 1e-3:
             raise ValueError(f"start={start!r} but the trajectory starts at {traj.position_m[0] * 1e3:.1f} mm")
+    check_end_stop_margin(traj, stroke_m)
     return traj
