@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -17,6 +18,7 @@ from agents import (ALGOS, AgentPolicy, ResidualWrapper, load_agent, load_hyperp
                     shipped_agents)
 from agents.config import ConfigError, build_env_kwargs
 from svdp_gym.evaluation import evaluate
+from svdp_gym.observation import INDEX
 from svdp_gym.reward import RewardConfig
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -127,6 +129,79 @@ def test_wrapper_termination_penalty_counts_agent_steps():
     assert term_native and info["termination_reason"] == "end_stop"
     assert r_native < -100  # the penalty dominates: hundreds of agent steps were left
     assert r_wrapped == pytest.approx(r_native, rel=1e-9)
+
+
+class _FeedForward:
+    """A stand-in model: servo residual = gain * the reference-velocity observation, valve 0."""
+
+    def __init__(self, gain: float) -> None:
+        self.gain = gain
+
+    def predict(self, obs, deterministic=True):
+        return np.array([self.gain * obs[INDEX["reference_velocity"]], 0.0], np.float32), None
+
+
+@pytest.mark.parametrize("direction,env_id,measured", [("positive", POS, 1.94), ("negative", NEG, 1.82)])
+def test_feed_forward_residual_on_conservative(direction, env_id, measured):
+    """The correction residual RL on the conservative set has to find exists: a linear velocity
+    feed-forward (gain 1.2, residual scale 1 on the servo) takes the conservative quintic error
+    from 15.79 / 5.49 mm/s to 1.94 / 1.82 mm/s (measured; bound: within 0.3 mm/s)."""
+    policy = AgentPolicy(_FeedForward(1.2), 1, "conservative", [1.0, 0.0], direction)
+    rms = evaluate(policy, env_id).mean()["rms_velocity_error_mm_s"]
+    conservative = evaluate(baselines.make("conservative", direction), env_id).mean()["rms_velocity_error_mm_s"]
+    assert rms == pytest.approx(measured, abs=0.3)
+    assert rms < conservative / 2.5
+
+
+def test_resolve_config_merges_yaml_and_command_line():
+    from agents.training import resolve_config
+
+    config = resolve_config("td3", NEG, {"trajectory": "ramp"})
+    assert (config.n_timesteps, config.residual, config.residual_scale) == (80_000, "high_performance", [0.1, 0.1])
+    assert config.env_kwargs["trajectory"] == "ramp" and config.env_kwargs["action_repeat"] == 5
+    assert "action_noise" not in config.hyperparams and config.hyperparams["gamma"] == 0.98
+    plain_rl = resolve_config("td3", NEG, residual="none", residual_scale=[0.5], n_timesteps=10)
+    assert (plain_rl.residual, plain_rl.residual_scale, plain_rl.n_timesteps) == (None, 0.0, 10)
+    assert resolve_config("td3", NEG, residual_scale=[0.5]).residual_scale == 0.5
+    with pytest.raises(ConfigError, match="residual_scale"):
+        resolve_config("td3", NEG, residual_scale=[-1.0])
+
+
+@pytest.mark.slow
+def test_periodic_evaluation_keeps_the_best_model_within_the_limit(tmp_path):
+    """Every run appends a row of the env's metrics; best_model.zip only when the pressure limit
+    is kept no worse than the reference (here: any excess allowed, then none)."""
+    from agents.training import PeriodicEvaluation, build_model, make_training_env, resolve_config
+    from stable_baselines3.common.logger import configure
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    config = resolve_config("td3", NEG, {"action_repeat": 10}, n_timesteps=10)
+    model = build_model(config, DummyVecEnv([lambda: make_training_env(config, 0)]))
+    model.set_logger(configure(str(tmp_path), ["csv"]))
+    (tmp_path / "strict").mkdir()
+    (tmp_path / "loose").mkdir()
+    strict = PeriodicEvaluation(config, tmp_path / "strict", limit_ref=(-1.0, -1.0))
+    loose = PeriodicEvaluation(config, tmp_path / "loose", limit_ref=(math.inf, math.inf))
+    for callback in (strict, loose):
+        callback.init_callback(model)
+        m = callback.run()
+    rows = list(csv.DictReader(open(tmp_path / "loose" / "evaluations.csv")))
+    assert len(rows) == 1 and float(rows[0]["rms_velocity_error_mm_s"]) == pytest.approx(m["rms_velocity_error_mm_s"])
+    assert m["time_above_limit_s"] > 0  # the negative stroke exceeds 25 bar with the HP set underneath
+    assert (tmp_path / "loose" / "best_model.zip").is_file()
+    assert not (tmp_path / "strict" / "best_model.zip").exists()
+
+
+def test_command_line_keeps_its_options():
+    from agents.cli import parser
+
+    options = {s for action in parser()._actions for s in action.option_strings}
+    assert options == {
+        "-h", "--help", "--algo", "--env", "--env-kwargs", "--timesteps", "--seed", "--n-envs", "--residual",
+        "--residual-scale", "--eval-freq", "--checkpoint-freq", "--out", "--evaluate", "--compare", "--agent",
+        "--no-shipped", "--directions", "--trajectories", "--plot-dir", "--plot-prefix", "--episodes",
+        "--eval-seed", "--no-compare", "--compare-own-direction", "--no-progress-bar", "--threads"}
+    assert parser().parse_args([]).directions == ["positive", "negative", "full"]
 
 
 def _run(*args, timeout=240):

@@ -12,7 +12,7 @@ default:
     reward:
       velocity_error_scale_m_s: 0.01       # sharper than the env's 0.1 m/s (see td3.yaml)
   residual: high_performance
-  residual_scale: [0.1, 0.1]               # +-300 rpm servo, +-0.1 valve
+  residual_scale: [0.1, 0.1]               # 0.1 of the servo speed limit, 0.1 of the valve range
   policy: MlpPolicy
   n_steps: 1024
   batch_size: 256

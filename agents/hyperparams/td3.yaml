@@ -3,14 +3,15 @@
 # Residual RL (agents/residual.py): the agent's action, scaled per dimension (servo, valve) by
 # residual_scale, is added to the action of a thesis baseline that runs every 1 ms; the agent
 # decides every action_repeat ms. The actor starts near 0, so the agent starts at the baseline.
-# The default rides on the high-performance set with a small residual (+-300 rpm servo, +-0.1
-# valve). On the conservative set the needed correction is a feed-forward of up to ~0.5 of the
-# servo range: with residual_scale 0.3-0.8 short TD3/SAC/PPO runs (<= 60k steps) did not beat
-# the conservative set itself (see the agents report), so it is not the default.
+# The default rides on the high-performance set with a small residual (0.1 of the servo speed
+# limit, 0.1 of the valve command range). On the conservative set the needed correction is a
+# feed-forward of up to ~0.5 of the servo range: with residual_scale 0.3-0.8 short TD3/SAC/PPO
+# runs (<= 60k steps) did not beat the conservative set itself (docs/agents.md, "Residual RL
+# on the conservative set"), so it is not the default.
 #
-# reward: velocity_error_scale_m_s 0.01 instead of the env's 0.1 m/s, so errors of 0.5-5 mm/s give
-# reward differences of 0.25 %-25 % per step instead of 0.0025 %-0.25 %; the pressure term
-# (0.05 / bar above 25 bar) is unchanged. Evaluation always reports the physical metrics.
+# reward: velocity_error_scale_m_s 0.01 instead of the env's 0.1 m/s, so errors of 0.5-5 mm/s cost
+# 0.25 %-25 % of the tracking term per step instead of 0.0025 %-0.25 %; the pressure term is
+# unchanged. Evaluation always reports the physical metrics.
 default:
   n_timesteps: 60000
   n_envs: 1
