@@ -2,7 +2,10 @@
 
     import baselines
     policy = baselines.make("conservative", "positive")
-    action, state = policy.predict(obs, episode_start=[True])   # obs from an SvDP env
+    policy.set_servo_limit(env.unwrapped.servo_speed_limit_rad_s)   # after each env.reset
+    action, state = policy.predict(obs, episode_start=[True])       # obs from an SvDP env
+
+Controllers, discretisation and the figures against the thesis: docs/baselines.md.
 """
 from .controllers import (
     CONTROLLER_DESIGNS,

@@ -269,6 +269,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.episodes < 1:
         parser.error("--episodes must be >= 1")
     out = Path(args.out)
+    markers = [MARKER_TABLE] + ([] if args.no_chatter or args.quick else [MARKER_CHATTER])
+    try:
+        check_markdown_target(out / "baselines.md", markers)
+    except ValueError as err:
+        parser.error(str(err))
     out.mkdir(parents=True, exist_ok=True)
     given = list(sys.argv[1:] if argv is None else argv)
     command = " ".join(["python -m baselines.evaluate", *(shlex.quote(a) for a in given)])
@@ -308,9 +313,25 @@ MARKER_TABLE = "<!-- TABLE -->"
 MARKER_CHATTER = "<!-- CHATTER -->"
 
 
+def _marker_lines(lines: list[str], marker: str) -> list[int]:
+    return [i for i, line in enumerate(lines) if line.rstrip("\n") == marker]
+
+
+def check_markdown_target(path: Path, markers: list[str]) -> None:
+    """Raise ValueError unless ``path`` is absent or has each marker on exactly two lines of its own."""
+    if not path.exists():
+        return
+    lines = path.read_text().splitlines(keepends=True)
+    for marker in markers:
+        found = len(_marker_lines(lines, marker))
+        if found != 2:
+            raise ValueError(f"{path} has {found} lines '{marker}', needs 2 around the generated block; "
+                             "not overwriting it (pick another --out)")
+
+
 def write_markdown(path: Path, command: str, table: str, chatter_table: str | None, rows: list[dict], args) -> None:
-    """Fill the generated tables into ``path``: between the marker pairs if the file has them
-    (so the hand-written analysis around them survives a rerun), else a fresh file."""
+    """Fill the generated tables into ``path``: between the marker lines if the file exists (so
+    the hand-written text around them survives a rerun), else a fresh file."""
     generated = (f"Produced by `{command}`"
                  f" (episodes {args.episodes}, seed {args.seed}, sensor_noise {args.sensor_noise},"
                  f" randomize {args.randomize}).\n\n{table}\n")
@@ -321,12 +342,13 @@ def write_markdown(path: Path, command: str, table: str, chatter_table: str | No
     blocks = {MARKER_TABLE: generated}
     if chatter_table is not None:
         blocks[MARKER_CHATTER] = (f"Produced by `{command}` (quintic, seed {args.seed}).\n\n{chatter_table}\n")
-    text = path.read_text() if path.exists() else ""
-    if all(text.count(m) == 2 for m in blocks):
+    check_markdown_target(path, list(blocks))
+    if path.exists():
+        lines = path.read_text().splitlines(keepends=True)
         for marker, body in blocks.items():
-            head, _, rest = text.partition(marker)
-            _, _, tail = rest.partition(marker)
-            text = f"{head}{marker}\n{body}{marker}{tail}"
+            first, second = _marker_lines(lines, marker)
+            lines = lines[:first + 1] + [body] + lines[second:]
+        text = "".join(lines)
     else:
         text = "# Thesis baselines in the SvDP env\n\n"
         for marker, body in blocks.items():

@@ -4,10 +4,11 @@ The policy reads only the observation vector (``svdp_gym.observation`` layout) a
 controller state row per environment, so it drops into ``evaluate_policy`` or a hand-written
 loop over a ``VectorEnv`` unchanged.
 
-Action[0] is servo speed / the env's servo limit (``SvdpEnv.servo_speed_limit_rad_s``, drawn
-per episode with ``randomize`` or set through ``params``). The observation does not carry
-that limit, so the policy is told it: ``make(..., servo_limit_rad_s=...)`` or, per episode
-after ``env.reset``, ``policy.set_servo_limit(env.unwrapped.servo_speed_limit_rad_s)``.
+Action[0] is servo speed / the env's servo limit (``SvdpEnv.servo_speed_limit_rad_s``: the
+episode's ``SvdpParameters.servo_speed_limit_rad_s``, e.g. set through ``params``). The
+observation does not carry that limit, so the policy is told it: ``make(...,
+servo_limit_rad_s=...)`` or, after each ``env.reset``,
+``policy.set_servo_limit(env.unwrapped.servo_speed_limit_rad_s)``.
 The default is the nominal limit (``svdp_gym.constants.NOMINAL``).
 """
 from __future__ import annotations
@@ -79,7 +80,13 @@ class BaselinePolicy:
         Controller states are kept, so it may be called between ``reset`` and the first
         ``predict`` of an episode as well as mid-episode.
         """
-        lim = np.asarray(servo_limit_rad_s, dtype=np.float64)
+        try:
+            if servo_limit_rad_s is None or isinstance(servo_limit_rad_s, (bool, np.bool_)):
+                raise TypeError
+            lim = np.asarray(servo_limit_rad_s, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise TypeError(f"servo_limit_rad_s must be a number or a 1-D array of numbers (rad/s), "
+                            f"got {type(servo_limit_rad_s).__name__}") from None
         if lim.ndim > 1 or lim.size == 0 or not np.all(np.isfinite(lim)) or not np.all(lim > 0.0):
             raise ValueError("servo_limit_rad_s must be a finite value > 0 (rad/s) or a 1-D array of them, "
                              f"got {servo_limit_rad_s!r}")

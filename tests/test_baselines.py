@@ -292,9 +292,11 @@ def test_per_row_servo_limits_match_single_limit_policies():
         policy.predict(_obs(3))
 
 
-@pytest.mark.parametrize("bad", [0.0, -1.0, np.nan, np.inf, [[300.0]], []])
-def test_servo_limit_validation(bad):
-    with pytest.raises(ValueError, match="servo_limit_rad_s"):
+@pytest.mark.parametrize("bad,error", [(0.0, ValueError), (-1.0, ValueError), (np.nan, ValueError),
+                                       (np.inf, ValueError), ([[300.0]], ValueError), ([], ValueError),
+                                       ("fast", TypeError), (None, TypeError)])
+def test_servo_limit_validation(bad, error):
+    with pytest.raises(error, match="servo_limit_rad_s"):
         baselines.make("conservative", "positive").set_servo_limit(bad)
 
 
@@ -364,3 +366,40 @@ def test_design_validation():
         replace(d, anti_windup_gain=-1.0)
     with pytest.raises(ValueError, match="design"):
         CascadeController("conservative_positive")
+
+
+# --------------------------------------------------------------------------------------
+# python -m baselines.evaluate output
+# --------------------------------------------------------------------------------------
+
+def test_write_markdown_keeps_the_hand_written_text(tmp_path):
+    from types import SimpleNamespace
+
+    from baselines.evaluate import MARKER_CHATTER, MARKER_TABLE, write_markdown
+
+    args = SimpleNamespace(episodes=1, seed=0, sensor_noise=False, randomize=False)
+    page = tmp_path / "baselines.md"
+    page.write_text(f"# head\nprose\n{MARKER_TABLE}\nold table\n{MARKER_TABLE}\nmiddle\n"
+                    f"{MARKER_CHATTER}\nold chatter\n{MARKER_CHATTER}\ntail\n")
+    write_markdown(page, "cmd", "| new table |", "| new chatter |", [], args)
+    text = page.read_text()
+    assert "old" not in text and "| new table |" in text and "| new chatter |" in text
+    assert text.startswith("# head\nprose\n") and "\nmiddle\n" in text and text.endswith("tail\n")
+    # a page that mentions a marker outside its pair is refused, not overwritten
+    broken = f"see {MARKER_TABLE} below\n{MARKER_TABLE}\nold\n{MARKER_TABLE}\n{MARKER_TABLE}\n"
+    page.write_text(broken)
+    with pytest.raises(ValueError, match="not overwriting"):
+        write_markdown(page, "cmd", "| new table |", None, [], args)
+    assert page.read_text() == broken
+
+
+@pytest.mark.slow  # four env episodes, ~5 s
+def test_evaluate_writes_to_runs_by_default(tmp_path, monkeypatch, capsys):
+    """A plain run must not touch tracked files: it writes runs/baselines/ (git-ignored)."""
+    from baselines.evaluate import main
+
+    monkeypatch.chdir(tmp_path)
+    assert main(["--quick", "--no-plots"]) == 0
+    written = sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*") if p.is_file())
+    assert written == ["runs/baselines/baselines.md"]
+    assert "| cons+ " in (tmp_path / "runs" / "baselines" / "baselines.md").read_text()
