@@ -57,6 +57,18 @@ def parser(prog: str = PROG) -> argparse.ArgumentParser:
                    help="after training, compare on the agent's direction only")
     p.add_argument("--no-progress-bar", action="store_true")
     p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    ray = p.add_argument_group("training on Ray (agents.distributed, docs/distributed.md; needs the 'distributed' extra)")
+    ray.add_argument("--seeds", default=None, metavar="K,K,...", help="train one run per seed as Ray Tune trials")
+    ray.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
+                     help="local (default: an embedded instance), auto or ray://host:port (an existing cluster)")
+    ray.add_argument("--sweep", default=None, metavar="FILE", help="YAML search space: ASHA on the validation suite")
+    ray.add_argument("--cpus-per-trial", type=int, default=1, help="CPUs (and threads) of each trial (default 1)")
+    ray.add_argument("--ray-cpus", type=int, default=None, help="CPUs of the --ray local instance (default: all)")
+    ray.add_argument("--suite-episodes", type=int, default=None,
+                     help="episodes per stochastic case of the validation / test suites (default 10)")
+    ray.add_argument("--suite-cases", nargs="+", default=None, metavar="GLOB",
+                     help="only the suite cases matching these globs, e.g. '*/thesis_*/nominal'")
+    ray.add_argument("--max-failures", type=int, default=2, help="restarts of a trial whose worker dies (default 2)")
     return p
 
 
@@ -106,10 +118,16 @@ def main(argv: list[str] | None = None, prog: str = PROG) -> int:
             raise ConfigError("--episodes must be >= 1")
         if args.evaluate is not None and args.compare:
             raise ConfigError("--evaluate and --compare are exclusive")
+        if (args.seeds or args.sweep or args.ray) and (args.evaluate is not None or args.compare):
+            raise ConfigError("--seeds, --sweep and --ray go with training, not with --evaluate or --compare")
         if args.evaluate is not None:
             return run_evaluate(args)
         if args.compare:
             return run_compare(args)
+        if args.seeds or args.sweep or args.ray:
+            from .distributed import run  # Ray loads here only
+
+            return run(args)
         return run_training(args)
     except ConfigError as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
