@@ -93,6 +93,7 @@ class ResidualWrapper(gym.Wrapper):
     def reset(self, **kwargs):
         obs, info = self.env.reset(**kwargs)
         self.baseline.reset()
+        self.baseline.set_servo_limit(self.env.unwrapped.servo_speed_limit_rad_s)  # params may set another
         self._obs = obs
         self._start = True
         return obs, info
@@ -160,6 +161,12 @@ class AgentPolicy:
         self._held = None
         if self.baseline is not None:
             self.baseline.reset()
+
+    def set_servo_limit(self, servo_limit_rad_s: float) -> None:
+        """The env's servo speed limit, for the residual baseline's commands (called by
+        :func:`svdp_gym.evaluation.rollout` after each reset); a plain agent needs none."""
+        if self.baseline is not None:
+            self.baseline.set_servo_limit(servo_limit_rad_s)
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         obs = np.asarray(observation, dtype=np.float32)

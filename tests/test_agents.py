@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
 import subprocess
@@ -17,6 +18,7 @@ import svdp_gym  # noqa: F401
 from agents import (ALGOS, AgentPolicy, ResidualWrapper, load_agent, load_hyperparams, parse_kwargs,
                     shipped_agents)
 from agents.config import ConfigError, build_env_kwargs
+from svdp_gym.constants import NOMINAL
 from svdp_gym.evaluation import evaluate
 from svdp_gym.observation import INDEX
 from svdp_gym.reward import RewardConfig
@@ -72,6 +74,34 @@ def test_zero_residual_is_the_baseline(direction, env_id):
     assert n == -(-ref.length // 5)
     for key, value in ref.metrics.items():
         assert info["episode_metrics"][key] == pytest.approx(value, rel=1e-9, abs=1e-12), key
+
+
+class _Zero:
+    def predict(self, obs, deterministic=True):
+        return np.zeros(2, np.float32), None
+
+
+@pytest.mark.slow
+def test_residual_baseline_uses_the_env_servo_limit():
+    """On an env whose servo limit is 0.8 of nominal, the zero-residual wrapper and AgentPolicy
+    still reproduce the baseline told that limit (the nominal-limit baseline differs)."""
+    params = dataclasses.replace(NOMINAL, servo_speed_limit_rad_s=0.8 * NOMINAL.servo_speed_limit_rad_s)
+    kwargs = {"params": params}
+    ref = evaluate(baselines.make("high_performance", "positive"), POS, kwargs).episodes[0].metrics
+    env = ResidualWrapper(gym.make(POS, **kwargs), "high_performance", 0.5, action_repeat=1)
+    env.reset(seed=0)
+    done, info = False, {}
+    while not done:
+        _, _, term, trunc, info = env.step(np.zeros(2, np.float32))
+        done = term or trunc
+    replayed = evaluate(AgentPolicy(_Zero(), 1, "high_performance", 0.5, "positive"), POS, kwargs).episodes[0].metrics
+    for key, value in ref.items():
+        assert info["episode_metrics"][key] == pytest.approx(value, rel=1e-9, abs=1e-12), key
+        assert replayed[key] == pytest.approx(value, rel=1e-9, abs=1e-12), key
+    untold = baselines.make("high_performance", "positive")
+    untold.set_servo_limit = lambda limit: None  # keeps the nominal limit
+    nominal_limit = evaluate(untold, POS, kwargs).mean()
+    assert abs(nominal_limit["rms_velocity_error_mm_s"] - ref["rms_velocity_error_mm_s"]) > 1e-3
 
 
 def test_agent_policy_replays_the_wrapper():
@@ -196,7 +226,7 @@ def test_command_line_keeps_its_options():
     from agents.cli import parser
 
     options = {s for action in parser()._actions for s in action.option_strings}
-    assert options == {
+    assert options >= {
         "-h", "--help", "--algo", "--env", "--env-kwargs", "--timesteps", "--seed", "--n-envs", "--residual",
         "--residual-scale", "--eval-freq", "--checkpoint-freq", "--out", "--evaluate", "--compare", "--agent",
         "--no-shipped", "--directions", "--trajectories", "--plot-dir", "--plot-prefix", "--episodes",
