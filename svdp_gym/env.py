@@ -15,6 +15,7 @@ from svdp_gym.constants import CONTROL_PERIOD_S, DIRECTION_SIGNS
 from svdp_gym.parameters import RandomizationRanges, SvdpParameters, randomize as randomize_params
 from svdp_gym.reward import EpisodeMetrics, RewardConfig, step_reward, termination_penalty
 from svdp_gym.sensors import PositionSensor, SensorConfig
+from svdp_gym.references import draw as draw_reference
 from svdp_gym.trajectories import Trajectory, make_trajectory
 
 _OBS_BOUND = 100.0
@@ -273,7 +274,6 @@ class SvdpEnv(gym.Env):
             raise ValueError(f"options must be None or an empty dict (the env takes no reset options), got {options!r}")
         super().reset(seed=seed)
         if self.random_reference:
-            from svdp_gym.references import draw as draw_reference  # TODO(lead): top-level once references.py lands
             self._set_trajectory(draw_reference(DIRECTION_SIGNS[self.direction], self.np_random))
         params = self.base_params
         if self.randomization is not None:

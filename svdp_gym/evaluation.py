@@ -48,7 +48,7 @@ and the measured position / velocity signal of the observation returned by that 
 (what the policy sees next: with ``sensor_noise`` the noisy position and SA2 estimate).
 
 ``servo_command_rpm`` is action[0] clipped to [-1, 1] times the episode's servo speed limit
-(``env.unwrapped.servo_speed_limit_rad_s``: 3000 rpm nominal, drawn with ``randomize=True``), ``valve_command`` the spool
+(``env.unwrapped.servo_speed_limit_rad_s``: 3000 rpm nominal, another value with ``params``), ``valve_command`` the spool
 command (action[1] + 1) / 2 in [0, 1]. ``time_s`` is the time at the end of each step.
 """
 

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 import svdp_gym
+import svdp_gym.constants
 import svdp_gym.env as env_module
 from svdp_gym import plant as pl
 from svdp_gym.observation import INDEX, SCALES
@@ -683,3 +684,32 @@ def test_docstring_matches_spaces_and_reward_defaults():
     assert f"e_x / {config.position_error_scale_m * 1e3:g} mm" in doc
     assert f"P / {config.throttled_power_scale_w:g} W" in doc
     assert f"|da/dt| / {config.action_rate_scale_per_s:g} /s" in doc
+
+
+# ----------------------------------------------------------------------------- trajectory="random"
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_random_reference_is_drawn_per_reset_and_reproduced_by_the_seed(env_id):
+    env = gym.make(env_id, trajectory="random")
+    _, first = env.reset(seed=7)
+    ref_first = env.unwrapped.trajectory
+    _, second = env.reset()
+    assert first["reference"] != second["reference"]
+    _, again = env.reset(seed=7)
+    assert again["reference"] == first["reference"]
+    assert env.unwrapped.trajectory == ref_first
+    assert all(type(v) in (float, int, str) for v in first["reference"].values())
+    sign = svdp_gym.constants.DIRECTION_SIGNS[svdp_gym.ENV_IDS[env_id]]
+    velocity = ref_first.velocity_m_s
+    if sign:
+        assert np.all(sign * velocity >= 0.0) and np.max(np.abs(velocity)) > 0.0
+    else:
+        assert velocity.min() < 0.0 < velocity.max()
+    # the episode runs the whole drawn reference, and the metrics window is all of it
+    assert env.unwrapped._episode_periods == len(ref_first) and ref_first.evaluation_window == (0, len(ref_first))
+
+
+def test_random_reference_refuses_a_start():
+    with pytest.raises(ValueError, match="start must be None with trajectory='random'"):
+        gym.make(POSITIVE, trajectory="random", start="100mm")
