@@ -1,0 +1,16 @@
+#!/usr/bin/env bash
+# RLlib check: RLlib pins its own Gymnasium, so it gets a venv of its own (ray[rllib] beside
+# svdp-gym, torch as in .ci/run), where the env tests and an RLlib PPO iteration run.
+# Usage: bash .ci/rllib.sh  (RLLIB_VENV overrides the venv path; the venv is made anew)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+venv="${RLLIB_VENV:-${TMPDIR:-/tmp}/rllib-venv}"
+rm -rf "$venv"
+python3 -m venv "$venv"
+# shellcheck disable=SC1091
+source "$venv/bin/activate"
+python -m pip install --upgrade pip >/dev/null
+pip install torch==2.13.0 "ray[rllib]" pytest pyyaml
+pip install -e .
+pip list 2>/dev/null | grep -iE '^(ray|gymnasium|torch|numpy) '
+python -m pytest tests/test_rllib.py tests/test_env.py -m "not slow" -q
