@@ -11,7 +11,8 @@ sweep, ``OUT/sample_<j>/seed_<k>/``) and, after each periodic evaluation
 (:class:`agents.training.PeriodicEvaluation`), reports to Tune with a checkpoint (model, replay
 buffer, evaluation log); in a sweep the report carries the validation-suite metric that ASHA
 compares. A trial whose worker dies is restarted from its last checkpoint
-(``FailureConfig(max_failures=...)``); each start is logged in the run folder's ``attempts.jsonl``.
+(``FailureConfig(max_failures=...)``); each start is logged in the run folder's ``attempts.jsonl``,
+each report Tune has taken (with its checkpoint) in ``tune_reports.jsonl``.
 
 Afterwards the driver runs the benchmark suites (:mod:`svdp_gym.benchmark`) restricted to the
 trained direction (and ``--suite-cases``) on Ray: the validation suite on every finished trial,
@@ -465,6 +466,8 @@ def train_trial(params: dict[str, int], plan: Plan) -> None:
             return
         tune.report(metrics, checkpoint=tune.Checkpoint.from_directory(str(ckpt)))
         shutil.rmtree(ckpt, ignore_errors=True)
+        with open(out / "tune_reports.jsonl", "a") as f:  # Tune has registered the checkpoint once report returns
+            f.write(json.dumps(plain(metrics)) + "\n")
 
     write_run_files(config, out, plan.command)
     t0 = time.time()
