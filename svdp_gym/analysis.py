@@ -1,9 +1,12 @@
 """Reference solution, steady states and linearisation, all on the plant's one right-hand side.
 
 - :func:`reference_open_loop`: scipy ``solve_ivp`` (Radau, rtol 1e-8) on :func:`svdp_gym.plant.rhs`.
-- :func:`steady_state`: the operating points of thesis chapter 3 / table 5.1, with the piston
-  position frozen (the thesis' "steady piston velocity"), optionally with the piston-side
-  valve opening solved so that p_p holds a target (the 25 bar pressure control, table 5.1 +).
+- :func:`steady_state`: the operating points of thesis chapter 3 / table 5.1, equilibria with
+  the piston position frozen (the thesis' "steady piston velocity"), found by pseudo-transient
+  continuation and Newton and checked on the returned state (:data:`STEADY_STATE_TOLERANCE`);
+  :func:`pressure_controlled_steady_state` solves the piston-side valve opening that holds a
+  target p_p (the 25 bar pressure control, table 5.1 +), :func:`steady_state_at_velocity` the
+  servo speed for a piston velocity.
 - :func:`linearize`: numeric Jacobian of the same right-hand side at an operating point, then
   the state-space and transfer-function models of chapter 5. ``assumptions="thesis"`` applies
   chapter 5's simplifications (check and relief valves inactive, pump-side pressures constant,
@@ -11,17 +14,16 @@
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import optimize, signal
+from scipy import linalg, optimize, signal
 from scipy.integrate import solve_ivp
 
 from svdp_gym import model as md
 from svdp_gym.constants import CONTROL_PERIOD_S
 from svdp_gym.parameters import SvdpParameters
-from svdp_gym.plant import rest_state, simulate
+from svdp_gym.plant import rest_state
 
 
 def reference_open_loop(x0: np.ndarray, segments: list[tuple[float, np.ndarray]],
@@ -108,10 +110,13 @@ def _jacobian(x, u, m, frozen, wrt):
 
 @dataclass(frozen=True)
 class OperatingPoint:
-    """A steady state of the plant with the piston position frozen."""
+    """An equilibrium of the plant with the piston position frozen (the thesis' "steady piston
+    velocity", chapter 3), as the solvers below return it."""
 
     state: np.ndarray
     inputs: np.ndarray
+    residual: float
+    """Largest |dx/dt| / STATE_SCALE (1/s) at ``state``, checked on the returned state."""
 
     @property
     def p_piston_bar(self) -> float:
@@ -130,88 +135,226 @@ class OperatingPoint:
         return float(self.state[md.X_SPP])
 
 
+STEADY_STATE_TOLERANCE = 1e-6
+"""Largest |dx/dt| / STATE_SCALE (1/s) accepted at a returned equilibrium, the position's
+derivative (the velocity) left out: 1e-6 bar/s on the chamber pressures, 1e-8 m/s^2 on the
+piston. The solver usually ends near 1e-10."""
+
+
+class SteadyStateError(RuntimeError):
+    """The solver found no equilibrium; ``state`` is where it stopped, ``residual`` the largest
+    scaled derivative there (see :data:`STEADY_STATE_TOLERANCE`)."""
+
+    def __init__(self, message: str, state: np.ndarray, residual: float) -> None:
+        super().__init__(message)
+        self.state = state
+        self.residual = residual
+
+
 _FREE = np.array([i for i in range(md.N_STATES) if i != md.X_POS])
+_SETTLING = np.array([i for i in _FREE if i not in (md.X_W, md.X_WD, md.X_SPP, md.X_SPR)])
+"""The states the equilibrium solver moves: the servo and the spools sit at their inputs."""
 
 
-def _frozen_position_residual(free, position, u, m):
-    x = np.empty(md.N_STATES)
-    x[md.X_POS] = position
-    x[_FREE] = free * md.STATE_SCALE[_FREE]
+def steady_state_residual(state: np.ndarray, inputs: np.ndarray,
+                          model: md.PlantModel | SvdpParameters | None = None) -> np.ndarray:
+    """dx/dt / STATE_SCALE (1/s) at ``state`` with the position held, so zero at an
+    equilibrium; the position's entry (its derivative is the velocity) is set to 0."""
+    m = md.as_model(model)
     dx = np.empty(md.N_STATES)
-    md.rhs_into(x, u, m.vector, m.arrays, np.empty(md.N_ALGEBRAIC), dx)
-    return dx[_FREE] / md.STATE_SCALE[_FREE]
+    md.rhs_into(np.asarray(state, dtype=np.float64), np.asarray(inputs, dtype=np.float64), m.vector, m.arrays,
+                np.empty(md.N_ALGEBRAIC), dx)
+    scaled = dx / md.STATE_SCALE
+    scaled[md.X_POS] = 0.0
+    return scaled
+
+
+class _FrozenPosition:
+    """The plant with the position (and the states not in ``free``) held, in the scaled free
+    states z = x[free] / scale, about the full state ``x``."""
+
+    def __init__(self, x: np.ndarray, u: np.ndarray, m: md.PlantModel, free: np.ndarray = _SETTLING) -> None:
+        self.x = np.array(x, dtype=np.float64)
+        self.u = u
+        self.m = m
+        self.free = free
+        self.scale = md.STATE_SCALE[free]
+        self._alg = np.empty(md.N_ALGEBRAIC)
+        self._dx = np.empty(md.N_STATES)
+
+    def state(self, z: np.ndarray) -> np.ndarray:
+        x = self.x.copy()
+        x[self.free] = z * self.scale
+        return x
+
+    def residual(self, z: np.ndarray) -> np.ndarray:
+        md.rhs_into(self.state(z), self.u, self.m.vector, self.m.arrays, self._alg, self._dx)
+        return self._dx[self.free] / self.scale
+
+    def jacobian(self, z: np.ndarray) -> np.ndarray:
+        jac = state_jacobian(self.state(z), self.u, self.m)[np.ix_(self.free, self.free)]
+        return jac * (self.scale[None, :] / self.scale[:, None])
+
+
+def _settle(plant: _FrozenPosition, tol: float, max_steps: int) -> tuple[np.ndarray, float]:
+    """Pseudo-transient continuation from ``plant.x``: implicit Euler steps whose length grows
+    while Newton converges fast (so the iterate follows the plant's own settling and lands on
+    the equilibrium it settles in, not on another root), then a Newton polish.
+
+    Returns the full state and the pseudo-time covered."""
+    z = plant.x[plant.free] / plant.scale
+    identity = np.eye(z.size)
+    f = plant.residual(z)
+    dt, elapsed = 1e-3, 0.0
+    for _ in range(max_steps):
+        if np.max(np.abs(f)) < tol:
+            break
+        z_new = z.copy()
+        converged = False
+        for iteration in range(10):
+            if iteration % 3 == 0:
+                lu = linalg.lu_factor(identity - dt * plant.jacobian(z_new))
+            step = linalg.lu_solve(lu, z + dt * plant.residual(z_new) - z_new)
+            z_new += step
+            if not np.all(np.isfinite(z_new)):
+                break
+            if np.max(np.abs(step)) < 1e-10 * max(1.0, np.max(np.abs(z_new))):
+                converged = True
+                break
+        if converged:
+            z, f, elapsed = z_new, plant.residual(z_new), elapsed + dt
+            dt = min(dt * (4.0 if iteration < 3 else 1.5), 1e7)
+        else:
+            dt /= 8.0
+    if np.max(np.abs(f)) > 1e-3 * tol:
+        polished = optimize.root(plant.residual, z, jac=plant.jacobian, method="hybr", tol=1e-14)
+        if np.all(np.isfinite(polished.x)):
+            f_polished = plant.residual(polished.x)
+            if np.max(np.abs(f_polished)) < np.max(np.abs(f)):
+                z = polished.x
+    return plant.state(z), elapsed
+
+
+def _checked(x: np.ndarray, u: np.ndarray, m: md.PlantModel, tol: float, progress: str) -> OperatingPoint:
+    """``x`` as an OperatingPoint if every scaled derivative is below ``tol``, else
+    :class:`SteadyStateError` saying where the solver stopped."""
+    check = steady_state_residual(x, u, m)
+    worst = int(np.argmax(np.abs(check)))
+    residual = float(np.abs(check[worst]))
+    if not residual < tol:
+        raise SteadyStateError(
+            f"no equilibrium at {x[md.X_POS]} m, inputs {u.tolist()}: {progress} d({md.STATE_NAMES[worst]})/dt is "
+            f"still {residual:.3g} of its scale per second (tolerance {tol:.3g}); p_p {x[md.X_PP] / 1e5:.2f} bar, "
+            f"p_r {x[md.X_PR] / 1e5:.2f} bar, v {x[md.X_VEL]:.4g} m/s", x, residual)
+    return OperatingPoint(state=x, inputs=u, residual=residual)
+
+
+def _start(position_m: float, u: np.ndarray, m: md.PlantModel, initial: np.ndarray | None) -> np.ndarray:
+    """Checked inputs; ``initial`` (default: at rest at ``position_m``) with the servo at speed
+    and the spools at their inputs."""
+    if not 0.0 <= position_m <= m.params.stroke_m:
+        raise ValueError(f"position_m must be within [0, {m.params.stroke_m}] m, got {position_m}")
+    limit = m.params.servo_speed_limit_rad_s
+    if not -limit <= u[0] <= limit:
+        raise ValueError(f"servo_speed_rad_s must be within [-{limit:.6g}, {limit:.6g}] rad/s, got {u[0]}")
+    for name, value in (("spool_piston", u[1]), ("spool_rod", u[2])):
+        if not 0.0 <= value <= 1.0:
+            raise ValueError(f"{name} must be within [0, 1], got {value}")
+    x = rest_state(position_m, m) if initial is None else np.array(initial, dtype=np.float64)
+    x[md.X_POS] = position_m
+    x[md.X_W] = u[0]
+    x[md.X_WD] = 0.0
+    x[md.X_SPP] = u[1]
+    x[md.X_SPR] = u[2]
+    return x
 
 
 def steady_state(position_m: float, servo_speed_rad_s: float, spool_piston: float = 0.0,
                  spool_rod: float = 0.0, model: md.PlantModel | SvdpParameters | None = None,
-                 settle_s: float = 60.0, initial: np.ndarray | None = None) -> OperatingPoint:
-    """Steady state at a frozen piston position for constant inputs.
+                 initial: np.ndarray | None = None, tol: float = STEADY_STATE_TOLERANCE,
+                 max_steps: int = 400) -> OperatingPoint:
+    """The equilibrium the plant settles in at a frozen piston position for constant inputs.
 
-    Marches the plant in time with the position held (``settle_s`` seconds: the flow-balance
-    pole of the pressures is slow, about 0.03-0.2 rad/s, chapter 5), then polishes with a
-    Newton-type root finder on the same right-hand side.
+    Starts from ``initial`` (default: at rest at ``position_m``, the servo at speed) and takes
+    implicit Euler steps of growing length (the flow-balance pole of the pressures is slow,
+    about 0.03-0.2 rad/s, chapter 5, and with the valve shut at negative speed the pressures
+    may climb to a relief setting, figure 3.8), then polishes with Newton. Raises
+    :class:`SteadyStateError` unless every derivative of the returned state (scaled by
+    STATE_SCALE, the position's left out) is below ``tol``.
     """
     m = md.as_model(model)
     u = np.array([servo_speed_rad_s, spool_piston, spool_rod], dtype=np.float64)
-    x = rest_state(position_m, m) if initial is None else np.array(initial, dtype=np.float64)
-    x[md.X_POS] = position_m
-    x[md.X_W] = servo_speed_rad_s
-    x[md.X_WD] = 0.0
-    x[md.X_SPP] = spool_piston
-    x[md.X_SPR] = spool_rod
-    chunk = np.tile(u, (100, 1))
-    for _ in range(int(math.ceil(settle_s / (len(chunk) * CONTROL_PERIOD_S)))):
-        x = simulate(x, chunk, m)[-1]
-        if not np.all(np.isfinite(x)):
-            raise RuntimeError("plant state stopped being finite while settling")
-        x[md.X_POS] = position_m
-    sol = optimize.root(_frozen_position_residual, x[_FREE] / md.STATE_SCALE[_FREE],
-                        args=(position_m, u, m), method="hybr", tol=1e-12)
-    if sol.success and np.all(np.isfinite(sol.x)):
-        x[_FREE] = sol.x * md.STATE_SCALE[_FREE]
-    return OperatingPoint(state=x, inputs=u)
+    x, elapsed = _settle(_FrozenPosition(_start(position_m, u, m, initial), u, m), tol, max_steps)
+    return _checked(x, u, m, tol, f"after up to {max_steps} implicit steps ({elapsed:.3g} s of pseudo-time)")
+
+
+_HELD_P_PISTON = np.array([i for i in _SETTLING if i != md.X_PP])
 
 
 def pressure_controlled_steady_state(position_m: float, servo_speed_rad_s: float, p_piston_pa: float = 25e5,
-                                     model: md.PlantModel | SvdpParameters | None = None) -> OperatingPoint:
-    """Steady state with the piston-side valve opening that holds ``p_piston_pa`` (table 5.1 +).
+                                     model: md.PlantModel | SvdpParameters | None = None,
+                                     tol: float = STEADY_STATE_TOLERANCE, max_steps: int = 400) -> OperatingPoint:
+    """Equilibrium with the piston-side valve opening that holds ``p_piston_pa`` (table 5.1 +).
 
-    Raises ValueError if even the closed valve leaves p_p below the target (omega > 0:
-    the pressure cannot be raised by the valve, section 3.2).
+    Solved with p_p held at the target: the other states settle (the valve flow enters the
+    piston-chamber balance only), then the opening is the root of d p_p/dt in [0, 1]. The
+    equilibrium need not be stable with the valve frozen (at 750 mm, -250 rpm it is not: the
+    open-loop plant runs to the relief setting or to the floor), which is why p_p is held rather
+    than the opening swept. Raises ValueError if no opening in [0, 1] holds the target: with
+    the valve closed p_p still falls (omega > 0, the valve cannot raise the pressure, section
+    3.2), or even the fully open valve cannot drain the pumps' flow imbalance.
     """
     m = md.as_model(model)
-    closed = steady_state(position_m, servo_speed_rad_s, 0.0, model=m)
-    if closed.state[md.X_PP] < p_piston_pa:
-        raise ValueError(f"p_piston_pa={p_piston_pa} is out of reach: with the valve closed p_p settles at "
-                         f"{closed.p_piston_bar:.2f} bar")
-    cache = {}
+    u = np.array([servo_speed_rad_s, 0.0, 0.0])
+    x = _start(position_m, u, m, None)
+    x[md.X_PP] = p_piston_pa
+    x, elapsed = _settle(_FrozenPosition(x, u, m, _HELD_P_PISTON), tol, max_steps)
 
-    def error(spool):
-        op = steady_state(position_m, servo_speed_rad_s, spool, model=m, settle_s=20.0, initial=closed.state)
-        cache[spool] = op
-        return op.state[md.X_PP] - p_piston_pa
+    def rise(spool):
+        x[md.X_SPP] = u[1] = spool
+        return steady_state_residual(x, u, m)[md.X_PP]
 
-    spool = optimize.brentq(error, 0.0, 1.0, xtol=1e-5)
-    return cache.get(spool) or steady_state(position_m, servo_speed_rad_s, spool, model=m, initial=closed.state)
+    closed, opened = rise(0.0), rise(1.0)
+    if not closed > 0.0 > opened:
+        reason = ("with the valve closed p_p still falls" if closed <= 0.0
+                  else "even the fully open valve cannot drain the pumps' flow imbalance")
+        raise ValueError(f"p_piston_pa={p_piston_pa} is out of reach: {reason} (d p_p/dt {closed * 1e5:.4g} Pa/s "
+                         f"closed, {opened * 1e5:.4g} Pa/s fully open)")
+    rise(optimize.brentq(rise, 0.0, 1.0, xtol=1e-15, rtol=4 * np.finfo(float).eps))
+    return _checked(x, u.copy(), m, tol, f"with p_p held, after up to {max_steps} implicit steps "
+                                         f"({elapsed:.3g} s of pseudo-time),")
 
 
 def steady_state_at_velocity(position_m: float, velocity_m_s: float,
                              model: md.PlantModel | SvdpParameters | None = None,
-                             settle_s: float = 20.0) -> OperatingPoint:
-    """Steady state with the servo speed solved so the piston moves at ``velocity_m_s``
+                             tol: float = STEADY_STATE_TOLERANCE) -> OperatingPoint:
+    """Equilibrium with the servo speed solved so the piston moves at ``velocity_m_s``
     (valves closed). A tiny velocity in the direction the load pushes gives the "0 mm/s"
-    holding state of table 5.1: the pumps just replace the leakage of the loaded chamber."""
+    holding state of table 5.1: the pumps just replace the leakage of the loaded chamber.
+
+    Brent's method on the servo speed, each equilibrium continued from the nearest one found.
+    Raises ValueError if no servo speed within the limit gives ``velocity_m_s``."""
     m = md.as_model(model)
     limit = m.params.servo_speed_limit_rad_s
-    cache = {}
+    found = {}
 
     def error(speed):
-        op = steady_state(position_m, speed, model=m, settle_s=settle_s)
-        cache[speed] = op
-        return op.piston_velocity_m_s - velocity_m_s
+        nearest = min(found, key=lambda k: abs(k - speed)) if found else None
+        found[speed] = steady_state(position_m, speed, model=m, tol=tol,
+                                    initial=None if nearest is None else found[nearest].state)
+        return found[speed].piston_velocity_m_s - velocity_m_s
 
-    speed = optimize.brentq(error, -limit, limit, xtol=1e-6)
-    return cache.get(speed) or steady_state(position_m, speed, model=m, settle_s=settle_s)
+    if error(-limit) * error(limit) > 0.0:
+        raise ValueError(f"velocity_m_s={velocity_m_s} is out of reach: within the servo limit the piston settles "
+                         f"between {found[-limit].piston_velocity_m_s:.4g} and {found[limit].piston_velocity_m_s:.4g} m/s")
+    speed = optimize.brentq(error, -limit, limit, xtol=1e-9, rtol=4 * np.finfo(float).eps)
+    if speed not in found:
+        error(speed)
+    op = found[speed]
+    if abs(op.piston_velocity_m_s - velocity_m_s) > 1e-6 * max(abs(velocity_m_s), 1e-3):
+        raise SteadyStateError(f"the settled velocity jumps at {speed:.6g} rad/s: {op.piston_velocity_m_s:.6g} m/s "
+                               f"instead of {velocity_m_s} m/s", op.state, op.residual)
+    return op
 
 
 THESIS_STATES = (md.X_VEL, md.X_PP, md.X_PR, md.X_W, md.X_WD, md.X_SPP)
