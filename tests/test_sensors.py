@@ -108,3 +108,38 @@ def test_bad_input():
         se.calibrate_noise_std(1e-4)  # below the noise-free chatter
     with pytest.raises(TypeError, match="trajectory"):
         se.sa2_velocity_rms_error(1e-5, trajectory=[0.1, 0.2])
+
+
+def test_velocity_low_pass_is_the_tustin_image_of_the_second_order_filter():
+    """Section 8.2's 500 rad/s second-order low-pass, discretised with eq. (8.1) at 1 ms."""
+    from scipy import signal
+
+    w, zeta = 500.0, 1.0 / math.sqrt(2.0)
+    lowpass = se.LowPass2(w, zeta)
+    x = np.random.default_rng(0).standard_normal(400)
+    y = [lowpass.update(float(v)) for v in x]
+    b, a = signal.bilinear([w * w], [1.0, 2.0 * zeta * w, w * w], fs=1.0 / se.CONTROL_PERIOD_S)
+    np.testing.assert_allclose(y, signal.lfilter(b, a, x), rtol=0, atol=1e-12)
+    lowpass.reset(0.2)  # steady state: a constant input passes unchanged from the first sample
+    assert [lowpass.update(0.2) for _ in range(3)] == pytest.approx([0.2] * 3, abs=1e-15)
+    with pytest.raises(ValueError, match="cutoff_rad_s"):
+        se.LowPass2(4000.0, zeta)  # above the 3142 rad/s Nyquist frequency
+
+
+def test_filtered_sensor_state_continues_identically_and_smooths_the_estimate():
+    config = se.SensorConfig(velocity_filter_cutoff_rad_s=500.0)
+    rng = np.random.default_rng(5)
+    sensor = se.PositionSensor(config)
+    sensor.reset(0.1, 0.0)
+    q = quintic(1)
+    for k in range(1200):
+        sensor.measure(q.position_m[k], q.velocity_m_s[k], rng)
+    clones = [pickle.loads(pickle.dumps((sensor, rng))), copy.deepcopy((sensor, rng))]
+    ref = [sensor.measure(q.position_m[k], q.velocity_m_s[k], rng) for k in range(1200, 1300)]
+    for s2, r2 in clones:
+        assert [s2.measure(q.position_m[k], q.velocity_m_s[k], r2) for k in range(1200, 1300)] == ref
+    # same noise, same seed: the filter takes SA2's error from 14.5 to 5.8 mm/s (measured; bounds 12 and 7)
+    std = 5.9e-5
+    raw = se.sa2_velocity_rms_error(std, q, se.SensorConfig(), seed=0)
+    smooth = se.sa2_velocity_rms_error(std, q, config, seed=0)
+    assert raw > 12e-3 and smooth < 7e-3
