@@ -74,3 +74,21 @@ def test_lab_conditions_validate_and_take_numpy_scalars():
             LabConditions(**change)
     with pytest.raises(TypeError, match="base"):
         LAB.params({"servo_damping": 0.5})
+
+
+def test_lab_trajectory_from_the_other_start_is_evaluated_on_the_directions_stroke():
+    """Section 8.3.1's positive controller on the trajectory from 650 mm: the window is the
+    second, positive stroke (plus the final dwell), as the lab reports only that part."""
+    from svdp_gym.trajectories import ramp
+
+    for build in (quintic, ramp):
+        other = build(1, start="650mm")
+        start, stop = other.evaluation_window
+        assert other.position_m[0] == pytest.approx(0.650) and other.name.endswith("_from_650mm")
+        assert other.velocity_m_s[:start].max() <= 0.0 < other.velocity_m_s[start:].max()
+        assert stop == len(other) and other.position_m[-1] == pytest.approx(0.650)
+        assert build(-1, start="650mm") == build(-1)
+    with pytest.raises(ValueError, match="start"):
+        quintic(1, start="0mm")
+    env = gym.make("svdp_gym/SvDP-Positive-v0", trajectory=quintic(1, start="650mm"), **lab_env_kwargs()).unwrapped
+    assert env.trajectory.evaluation_window == quintic(1, start="650mm").evaluation_window
