@@ -11,8 +11,9 @@ from gymnasium import spaces
 from svdp_gym import observation as obs_layout
 from svdp_gym import plant as pl
 from svdp_gym.config import from_plain
-from svdp_gym.constants import CONTROL_PERIOD_S, DIRECTION_SIGNS
-from svdp_gym.parameters import RandomizationRanges, SvdpParameters, randomize as randomize_params
+from svdp_gym.constants import CONTROL_PERIOD_S, DIRECTION_SIGNS, END_STOP_TOLERANCE_M
+from svdp_gym.parameters import RandomizationRanges, SvdpParameters, check_randomization
+from svdp_gym.parameters import randomize as randomize_params
 from svdp_gym.reward import EpisodeMetrics, RewardConfig, step_reward, termination_penalty
 from svdp_gym.sensors import PositionSensor, SensorConfig
 from svdp_gym.references import draw as draw_reference
@@ -30,11 +31,6 @@ _NEUTRAL_STEP_INFO = {"cost": _float(0.0), "cost_max": _float(0.0), **{key: _flo
 """Per-step info keys with their neutral values, also in the reset info, so that vector-env
 infos (autoreset steps included) always hold every key."""
 _RAD_S_TO_RPM = 60.0 / (2.0 * math.pi)
-END_STOP_TOLERANCE_M = 1e-4
-"""The piston is at an end stop within 0.1 mm of 0 or L_c. The stops are stiff springs
-(components.end_stop_force): at rest under the relief-limited thrust the piston sits F/k =
-0.07-0.11 mm past 0 or L_c, but while the driven chamber cavitates the thrust and so the
-penetration can be far smaller, so 0 itself is not a reliable test."""
 assert obs_layout.SIZE == 16 and len(obs_layout.PREVIEW_STEPS) == 4, "SvdpEnv._observation assumes this layout"
 
 
@@ -220,6 +216,8 @@ class SvdpEnv(gym.Env):
             randomization = RandomizationRanges() if randomize else None
         else:
             randomization = from_plain(RandomizationRanges, randomize, "randomize")
+        if randomization is not None:
+            check_randomization(base_params, randomization)
         self.direction = direction
         self.random_reference = isinstance(trajectory, str) and trajectory == RANDOM_TRAJECTORY
         if self.random_reference:
@@ -244,7 +242,7 @@ class SvdpEnv(gym.Env):
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.observation_space = spaces.Box(-_OBS_BOUND, _OBS_BOUND, shape=(obs_layout.SIZE,), dtype=np.float32)
 
-        self._set_trajectory(make_trajectory(trajectory, DIRECTION_SIGNS[direction], start))
+        self._set_trajectory(make_trajectory(trajectory, DIRECTION_SIGNS[direction], start, stroke_m=base_params.stroke_m))
         self._inv_scales = tuple((1.0 / obs_layout.SCALES).tolist())
         self._speed_limit = self.base_params.servo_speed_limit_rad_s
         self._stop_low = END_STOP_TOLERANCE_M
@@ -272,6 +270,10 @@ class SvdpEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         if options is not None and (not isinstance(options, Mapping) or len(options) > 0):
             raise ValueError(f"options must be None or an empty dict (the env takes no reset options), got {options!r}")
+        if seed is not None:
+            if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or seed < 0:
+                raise ValueError(f"seed must be None or an integer >= 0, got {seed!r}")
+            seed = int(seed)
         super().reset(seed=seed)
         if self.random_reference:
             self._set_trajectory(draw_reference(DIRECTION_SIGNS[self.direction], self.np_random))
@@ -469,6 +471,9 @@ class SvdpEnv(gym.Env):
                 raise ValueError(f"action must have shape (2,), got {raw.shape}")
             if raw.dtype.kind == "b" or any(isinstance(a, (bool, np.bool_)) for a in raw.tolist()):
                 raise ValueError(f"action must hold real numbers in [-1, 1], not booleans, got {action!r}")
+            if raw.dtype.kind not in "fiuO" or any(
+                    not isinstance(a, (int, float, np.integer, np.floating)) for a in raw.tolist()):
+                raise ValueError(f"action must hold real numbers in [-1, 1], got {action!r}")
             try:
                 arr = np.asarray(action, dtype=np.float64)
             except (TypeError, ValueError) as exc:

@@ -187,7 +187,6 @@ def test_ranges_that_would_give_invalid_parameters_are_refused_before_drawing():
     randomize(NOMINAL, rng, ranges)  # the nominal friction takes the same ranges
 
 
-@pytest.mark.xfail(strict=True, reason="needs SvdpEnv.__init__ to call parameters.check_randomization")
 def test_env_refuses_ranges_that_would_give_invalid_parameters_at_construction():
     with pytest.raises(ValueError, match="viscous_friction_negative_n_s_m"):
         gym.make(POSITIVE, params={"viscous_friction_negative_n_s_m": 5e5}, randomize={"friction_scale": [1.0, 3.0]})
@@ -422,7 +421,6 @@ def test_refused_call_leaves_the_env_as_it_was(live_env, call, value, exc):
     assert _continue(env) == _continue(before)
 
 
-@pytest.mark.xfail(strict=True, reason="SvdpEnv._validate_action converts strings and complex arrays to floats")
 @pytest.mark.parametrize("action", [["0.1", "0.2"], np.array(["0.1", "0.2"]), np.array([0.1 + 1j, 0.2])],
                          ids=["str_list", "str_array", "complex_array"])
 @pytest.mark.filterwarnings("ignore::numpy.exceptions.ComplexWarning")
