@@ -57,7 +57,7 @@ def parser(prog: str = PROG) -> argparse.ArgumentParser:
                    help="after training, compare on the agent's direction only")
     p.add_argument("--no-progress-bar", action="store_true")
     p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
-    ray = p.add_argument_group("training on Ray (agents.distributed, docs/distributed.md; needs the 'distributed' extra)")
+    ray = p.add_argument_group("training on Ray (agents.distributed, docs/distributed.md; the 'distributed' extra)")
     ray.add_argument("--seeds", default=None, metavar="K,K,...", help="train one run per seed as Ray Tune trials")
     ray.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
                      help="local (default: an embedded instance), auto or ray://host:port (an existing cluster)")

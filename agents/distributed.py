@@ -296,8 +296,8 @@ def load_sweep(path: str | Path, algo: str) -> Sweep:
             raise ConfigError(f"sweep file {path}: {key!r} is not a {algo} hyperparameter "
                               f"(accepted: {', '.join(sorted(accepted))})")
         if not isinstance(entry, dict) or len(entry) != 1 or next(iter(entry)) not in DISTRIBUTIONS:
-            raise ConfigError(f"sweep file {path}: {key} must be one of {{{': [...]}, {'.join(DISTRIBUTIONS)}: [...]}}, "
-                              f"got {entry!r}")
+            kinds = ", ".join(f"{{{k}: [...]}}" for k in DISTRIBUTIONS)
+            raise ConfigError(f"sweep file {path}: {key} must be one of {kinds}, got {entry!r}")
         kind, args = next(iter(entry.items()))
         ok = isinstance(args, list) and (len(args) >= 1 if kind == "choice" else len(args) == 2 and
                                          all(isinstance(a, (int, float)) and not isinstance(a, bool) for a in args)
@@ -407,17 +407,21 @@ def _record_attempt(out: Path, resumed_from: int | None) -> dict[str, Any]:
 
 
 def read_attempts(out: Path) -> list[dict[str, Any]]:
+    """The entries of a run folder's ``attempts.jsonl``, first start first."""
     path = Path(out) / "attempts.jsonl"
     return [json.loads(line) for line in path.read_text().splitlines()] if path.exists() else []
 
 
-def _validator(plan: Plan, run_dir: Path, cpus: int) -> Callable[[Path, bool], dict[str, float]]:
+def _validator(plan: Plan, run_dir: Path) -> Callable[[Path, bool], dict[str, float]]:
     """The sweep's per-evaluation metric: the validation suite on a checkpoint's model, with the
-    driver's reference episodes; the final model's episodes go to ``validation_episodes.json``."""
+    driver's reference episodes; the final model's episodes go to ``validation_episodes.json``.
+
+    The episodes run in the trial's own process: a process pool would fork a Ray worker, and
+    Ray tasks would need CPUs beyond the trial's reservation."""
 
     def validate(model_zip: Path, final: bool) -> dict[str, float]:
         name = "agent"
-        report = bm.run_suite({name: str(model_zip)}, plan.validation, workers=cpus, progress=False,
+        report = bm.run_suite({name: str(model_zip)}, plan.validation, workers=1, progress=False,
                               resolver=RESOLVER, n_resamples=1)
         episodes = episodes_of(report, name)
         merged = combine(plan.validation, [(bm.REFERENCE_POLICY, bm.REFERENCE_POLICY, plan.reference),
@@ -434,7 +438,13 @@ def _validator(plan: Plan, run_dir: Path, cpus: int) -> Callable[[Path, bool], d
 
 
 def train_trial(params: dict[str, int], plan: Plan) -> None:
-    """The Tune function trainable: one (sample, seed) run, resumed from Tune's checkpoint if any."""
+    """The Tune function trainable: one (sample, seed) run, resumed from Tune's checkpoint if any.
+
+    The steps of :func:`agents.training.train` (run files, env, model, CheckpointCallback and the
+    periodic evaluation, model.zip / model.json / best_model.json) and the final
+    :func:`agents.training.evaluate_run`, with a model and replay buffer loaded from the checkpoint
+    on a restart and the periodic evaluation reporting to Tune.
+    """
     import ray
     from ray import tune
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
@@ -484,7 +494,7 @@ def train_trial(params: dict[str, int], plan: Plan) -> None:
     model.set_logger(configure(str(out), ["csv"]))
     evaluation = _make_reporting_evaluation()(
         config, out, limit_reference(config), report,
-        _validator(plan, out, cpus) if plan.validation is not None else None, tags, resume)
+        _validator(plan, out) if plan.validation is not None else None, tags, resume)
     callbacks = [CheckpointCallback(max(config.checkpoint_freq // config.n_envs, 1), str(out / "checkpoints"),
                                     name_prefix="model"), evaluation]
     remaining = config.n_timesteps - model.num_timesteps
@@ -715,7 +725,8 @@ def _fmt(stat: Mapping | None, digits: int = 3) -> str:
     if not stat:
         return "n/a"
     lo, hi = stat["ci95"]
-    return f"{stat['mean']:.{digits}f}" if stat["n"] == 1 else f"{stat['mean']:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
+    mean = f"{stat['mean']:.{digits}f}"
+    return mean if stat["n"] == 1 else f"{mean} [{lo:.{digits}f}, {hi:.{digits}f}]"
 
 
 def summary_markdown(summary: Mapping) -> str:
@@ -729,7 +740,8 @@ def summary_markdown(summary: Mapping) -> str:
     rows = [{"trial": t["name"], "status": t["status"], "steps": str(t["timesteps"]), "attempts": str(t["attempts"]),
              "resumed": ", ".join(str(r) for r in t["resumed_from_timesteps"]) or "-",
              "nodes": ", ".join(n[:8] for n in t["node_ids"]),
-             "hp": ", ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}" for k, v in t["hyperparams"].items())}
+             "hp": ", ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}"
+                             for k, v in t["hyperparams"].items())}
             for t in summary["trials"]]
     lines.append(format_table(rows, [("trial", "trial"), ("status", "status"), ("steps", "agent steps"),
                                      ("attempts", "attempts"), ("resumed", "resumed from step"),
@@ -747,8 +759,8 @@ def summary_markdown(summary: Mapping) -> str:
                   "rms velocity error / conservative's (geometric mean over cases; 95 % bootstrap interval over "
                   "episodes per trial, over trials for the mean)", ""]
         rows = [{"trial": name,
-                 "ratio": "n/a" if f["ratio"] is None else _fmt({"mean": f["ratio"], "ci95": f["ratio_ci95_over_episodes"],
-                                                                 "n": len(info["cases"])}),
+                 "ratio": "n/a" if f["ratio"] is None else _fmt(
+                     {"mean": f["ratio"], "ci95": f["ratio_ci95_over_episodes"], "n": len(info["cases"])}),
                  "held": "n/a" if f["held_out_ratio"] is None else f"{f['held_out_ratio']:.3f}",
                  "term": str(f["cases_terminated"])} for name, f in summary[suite]["per_trial"].items()]
         over = summary[suite]["over_trials"]

@@ -132,7 +132,8 @@ def parser(description: str) -> argparse.ArgumentParser:
     p.add_argument("--ray-cpus", type=int, default=None, help="CPUs of the --ray local instance (default: all)")
     p.add_argument("--direction", default="positive", choices=sorted(ENV_OF), help="which SvDP id (default positive)")
     p.add_argument("--env-config", default="{action_repeat: 5}",
-                   help="env_config as YAML / JSON, e.g. '{action_repeat: 5, reward: {velocity_error_scale_m_s: 0.05}}'")
+                   help="env_config as YAML / JSON (default '{action_repeat: 5}'), e.g. "
+                        "'{action_repeat: 5, reward: {velocity_error_scale_m_s: 0.05}}'")
     p.add_argument("--iterations", type=int, default=20, help="algo.train() calls (default 20)")
     p.add_argument("--env-runners", type=int, default=1, help="remote env runners (0: the driver samples)")
     p.add_argument("--seed", type=int, default=0)

@@ -78,7 +78,8 @@ def test_two_seeds_on_local_ray(tmp_path):
     """``--seeds 0,1 --ray local``: two trials of one CPU each, both run folders, both seeds' suite figures."""
     out = tmp_path / "seeds"
     log = tmp_path / "train.log"
-    _finish(_train(["--seeds", "0,1", "--ray", "local", "--ray-cpus", "2", "--timesteps", "400", "--out", str(out)], log), log)
+    _finish(_train(["--seeds", "0,1", "--ray", "local", "--ray-cpus", "2", "--timesteps", "400", "--out", str(out)],
+                   log), log)
     summary = json.loads((out / "summary.json").read_text())
     assert summary["mode"] == "seeds" and summary["ray"] == {"address": "local", "nodes": 1, "cpus": 2}
     assert [(t["name"], t["status"], t["attempts"], t["threads"]) for t in summary["trials"]] == [
@@ -147,7 +148,8 @@ def test_sweep_survives_a_killed_trial_worker(tmp_path):
     assert all(t["status"] in ("finished", "stopped by the scheduler") for t in trials.values())
     if killed["status"] == "finished":  # the resumed run went on from step 200 to the end
         _check_run_folder(out / "sample_0" / "seed_0", 0, 600)
-        steps = [int(r.split(",")[0]) for r in (out / "sample_0" / "seed_0" / "evaluations.csv").read_text().splitlines()[1:]]
+        rows = (out / "sample_0" / "seed_0" / "evaluations.csv").read_text().splitlines()[1:]
+        steps = [int(r.split(",")[0]) for r in rows]
         assert steps == [200, 400, 600]
     # two distinct samples from the file's space, each run with its own hyperparameters
     samples = summary["sweep"]["samples"]
@@ -164,7 +166,8 @@ def test_sweep_survives_a_killed_trial_worker(tmp_path):
     assert set(val) == set(finished)
     best = min(val[name]["ratio"] for name in finished)
     assert val[f"sample_{sel['sample']}_seed_0"]["ratio"] == best == sel["validation_ratio_mean_over_seeds"]
-    assert sel["sample"] == min(t["sample"] for t in finished.values() if val[t["name"]]["ratio"] == best)  # ties: first
+    tied = [t["sample"] for t in finished.values() if val[t["name"]]["ratio"] == best]
+    assert sel["sample"] == min(tied)  # ties go to the lower sample number
     assert set(summary["test"]["per_trial"]) == {f"sample_{sel['sample']}_seed_0"}
     # each periodic evaluation reported the validation metric ASHA ranks by
     result = (out / "tune" / "sample_1_seed_0" / "result.json").read_text().splitlines()
@@ -255,3 +258,13 @@ def test_cli_refuses_ray_with_evaluate(capsys):
 
     assert main(["--evaluate", "conservative", "--ray"]) == 2
     assert "--ray" in capsys.readouterr().err
+
+
+def test_single_machine_workflow_does_not_import_ray():
+    """The env, train.py's modules and agents.distributed itself load without Ray (installed here)."""
+    code = ("import sys, gymnasium as gym, svdp_gym, agents.cli, agents.training, agents.benchmark, agents.distributed; "
+            "gym.make('svdp_gym/SvDP-Positive-v0').reset(seed=0); print(sorted(m for m in sys.modules if m == 'ray' "
+            "or m.startswith('ray.')))")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]"
