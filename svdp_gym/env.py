@@ -10,6 +10,7 @@ from gymnasium import spaces
 
 from svdp_gym import observation as obs_layout
 from svdp_gym import plant as pl
+from svdp_gym.conditions import lab_env_kwargs
 from svdp_gym.config import from_plain
 from svdp_gym.constants import CONTROL_PERIOD_S, DIRECTION_SIGNS, END_STOP_TOLERANCE_M
 from svdp_gym.parameters import RandomizationRanges, SvdpParameters, check_randomization
@@ -31,6 +32,8 @@ _NEUTRAL_STEP_INFO = {"cost": _float(0.0), "cost_max": _float(0.0), **{key: _flo
 """Per-step info keys with their neutral values, also in the reset info, so that vector-env
 infos (autoreset steps included) always hold every key."""
 _RAD_S_TO_RPM = 60.0 / (2.0 * math.pi)
+CONDITIONS = {"lab": lab_env_kwargs}
+"""Presets of ``conditions=``: name -> function giving the env kwargs they set (``svdp_gym.conditions``)."""
 assert obs_layout.SIZE == 16 and len(obs_layout.PREVIEW_STEPS) == 4, "SvdpEnv._observation assumes this layout"
 
 
@@ -174,15 +177,19 @@ class SvdpEnv(gym.Env):
 
     - ``direction``: "positive", "negative" or "full" (set by the id).
     - ``trajectory``: "quintic" (default), "ramp", "random" (a new reference drawn from
-      ``self.np_random`` at every reset, ``svdp_gym.references``), a ``Trajectory``, a dict of arrays
-      (``time_s``, ``position_m``, optional ``velocity_m_s``, ``acceleration_m_s2``) or
-      ``(fn, duration_s)`` with ``fn(t) -> (position, velocity, acceleration)``.
+      ``self.np_random`` at every reset, ``svdp_gym.references``), a ``Trajectory`` (on the
+      1 ms period), a dict of arrays (``time_s``, ``position_m``, optional ``velocity_m_s``,
+      ``acceleration_m_s2``; or ``dt_s``, the spacing of the samples, instead of ``time_s``),
+      resampled onto 1 ms, or ``(fn, duration_s)`` with ``fn(t) -> (position, velocity, acceleration)``.
     - ``start``: "100mm" or "650mm" (full trajectory; directional ids accept only their own).
     - ``sensor_noise``: False (ideal sensors), True (position noise calibrated so the SA2
       differentiator gives about 5.8 mm/s rms velocity error, section 8.2), or a ``SensorConfig``.
     - ``randomize``: False, True (default ranges) or a ``RandomizationRanges``.
     - ``action_repeat``: control periods (1 ms) per agent step, default 1.
     - ``params``: base ``SvdpParameters``; ``reward``: a ``RewardConfig``.
+    - ``conditions``: None or "lab", the chapter 8 test rig (loaded servo 80 Hz / zeta 0.65,
+      noisy position, SA2 with the rig's 500 rad/s low-pass; ``svdp_gym.conditions``,
+      docs/lab.md); an explicit ``params`` or ``sensor_noise`` replaces the preset's entry.
     - Every configuration object may also be given as a plain dict of its fields (YAML,
       RLlib ``env_config``); unknown keys raise ``ValueError`` naming the accepted ones, and
       ``svdp_gym.config.asdict(config)`` gives the dict back.
@@ -197,9 +204,18 @@ class SvdpEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 1.0 / CONTROL_PERIOD_S}
 
     def __init__(self, direction: str = "positive", trajectory: Any = "quintic", start: str | None = None,
-                 sensor_noise: bool | SensorConfig = False, randomize: bool | RandomizationRanges = False,
+                 sensor_noise: bool | SensorConfig | None = None, randomize: bool | RandomizationRanges = False,
                  action_repeat: int = 1, params: SvdpParameters | None = None,
-                 reward: RewardConfig | None = None, substeps: int = 2, render_mode: str | None = None) -> None:
+                 reward: RewardConfig | None = None, substeps: int = 2, render_mode: str | None = None,
+                 conditions: str | None = None) -> None:
+        if conditions is not None:
+            if conditions not in CONDITIONS:
+                raise ValueError(f"conditions must be None or one of {sorted(CONDITIONS)}, got {conditions!r}")
+            preset = CONDITIONS[conditions]()
+            params = preset["params"] if params is None else params
+            sensor_noise = preset["sensor_noise"] if sensor_noise is None else sensor_noise
+        if sensor_noise is None:
+            sensor_noise = False
         if direction not in DIRECTION_SIGNS:
             raise ValueError(f"direction must be one of {sorted(DIRECTION_SIGNS)}, got {direction!r}")
         if isinstance(action_repeat, bool) or not isinstance(action_repeat, (int, np.integer)) or not 1 <= action_repeat <= 1000:

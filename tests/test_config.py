@@ -82,3 +82,14 @@ def test_module_prefixed_id_works_in_a_fresh_interpreter():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "0.1"
+
+
+def test_lab_conditions_preset_and_overrides():
+    from svdp_gym.conditions import lab_env_kwargs
+    lab = gym.make("svdp_gym/SvDP-Positive-v0", conditions="lab").unwrapped
+    preset = lab_env_kwargs()
+    assert lab.base_params == preset["params"] and lab.sensor_config == preset["sensor_noise"]
+    ideal = gym.make("svdp_gym/SvDP-Positive-v0", conditions="lab", sensor_noise=False).unwrapped
+    assert ideal.base_params == preset["params"] and ideal.sensor_config == SensorConfig.ideal()
+    with pytest.raises(ValueError, match="conditions must be None or one of \\['lab'\\]"):
+        gym.make("svdp_gym/SvDP-Positive-v0", conditions="rig")
