@@ -92,6 +92,8 @@ def _jacobian(x, u, m, frozen, wrt):
         alg[frozen] = alg0[frozen]
         dx = np.empty(md.N_STATES)
         md.derivative_into(xv, uv, m.vector, alg, dx)
+        if m.vector[md.P_MDT] != 0.0 and md.A_MEQ not in frozen:  # as rhs_into does
+            dx[md.X_VEL] -= md.inertia_slope_acceleration(xv, m.vector, m.arrays, alg[md.A_MEQ])
         return dx
 
     base, scale = (x, md.STATE_SCALE) if wrt == "state" else (u, np.array([10.0, 1e-2, 1e-2]))

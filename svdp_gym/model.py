@@ -163,6 +163,9 @@ PARAMETERS: tuple[Parameter, ...] = (
     *_grid("P_VD0", "P_VDD", "pdv_dp_grid_pa", "Pa"),
     *_grid("P_CD0", "P_CDD", "cv_spring_dp_grid_pa", "Pa"),
     *_grid("P_X0", "P_XD", "position_grid_m", "m"),
+    # options beyond the thesis, 0 being the thesis' model (docs/model.md, "Model options")
+    _field("P_MDT", "mass_derivative_term", "1", "weight of 1/2 M_eq'(x_p) v^2 in the piston equation"),
+    _field("P_MLK", "motoring_leakage", "1", "weight of the pumps' leakage law for motoring"),
 )
 
 STATE_NAMES: tuple[str, ...] = tuple(q.name for q in STATES)
@@ -272,9 +275,15 @@ P_CD0 = _INDEX["P_CD0"]
 P_CDD = _INDEX["P_CDD"]
 P_X0 = _INDEX["P_X0"]
 P_XD = _INDEX["P_XD"]
+P_MDT = _INDEX["P_MDT"]
+P_MLK = _INDEX["P_MLK"]
 
 SPRING_TABLE_CRACK_PA = 2.5e5
 """Cracking pressure the spring check-valve table was built for (svdp_gym/data/README.md)."""
+
+MOTORING_TRANSITION_PA = 1e4
+"""Pressure difference over which the motoring-leakage option switches between the pumping and
+the motoring law (tanh), so that the pump flow stays continuous at dp = 0 (docs/model.md)."""
 
 
 # --- packed parameters -------------------------------------------------------------------------
@@ -344,6 +353,40 @@ def as_model(model: PlantModel | SvdpParameters | None) -> PlantModel:
 # --- the right-hand side -----------------------------------------------------------------------
 
 @njit(cache=True)
+def _motoring_leakage(ideal_flow, efficiency, outlet_minus_inlet, weight):
+    """Flow to add to eq. (2.16)'s D eta omega so that a pump driven by its pressure difference
+    (motoring: the flow runs from the high to the low port) leaks with the gradient: the map's
+    leakage D |omega| (1 - eta) then adds to the displaced flow, Q = D omega (2 - eta), instead
+    of being taken from it. ``outlet_minus_inlet`` is the port pressure difference for
+    omega > 0; a tanh over MOTORING_TRANSITION_PA switches between the two laws."""
+    rise = outlet_minus_inlet if ideal_flow >= 0.0 else -outlet_minus_inlet
+    motoring = 0.5 * (1.0 - math.tanh(rise / MOTORING_TRANSITION_PA))
+    return weight * motoring * 2.0 * (1.0 - efficiency) * ideal_flow
+
+
+@njit(cache=True)
+def _table_slope(values, start, step, x):
+    """d/dx of ``components.interp_uniform_1d``: the slope of the cell it interpolates in (the
+    upper one at a node), 0 where it clamps."""
+    position = (x - start) / step
+    if position <= 0.0 or position >= values.shape[0] - 1:
+        return 0.0
+    i = int(position)
+    return (values[i + 1] - values[i]) / step
+
+
+@njit(cache=True)
+def inertia_slope_acceleration(x, pv, tabs, mass):
+    """The part 1/2 M_eq'(x_p) v^2 / M_eq of the piston acceleration that eq. (2.1) leaves out,
+    weighted by ``mass_derivative_term``. With weight 1 the piston obeys Lagrange's equation
+    d/dt(M_eq v) - 1/2 M_eq' v^2 = F, so its kinetic energy changes only by the work of the
+    forces; eq. (2.1) alone adds 1/2 M_eq' v^3 of power."""
+    meq_tab = tabs[4]
+    slope = pv[P_MS] * _table_slope(meq_tab, pv[P_X0], pv[P_XD], x[X_POS])
+    return pv[P_MDT] * 0.5 * slope * x[X_VEL] * x[X_VEL] / mass
+
+
+@njit(cache=True)
 def algebraic_into(x, u, pv, tabs, alg):
     """Every flow, bulk modulus and force of the circuit at state ``x`` (written into ``alg``)."""
     eta_p_tab, eta_r_tab, pdv_tab, cv_tab, meq_tab, fg_tab = tabs
@@ -360,6 +403,9 @@ def algebraic_into(x, u, pv, tabs, alg):
                               pv[P_PD0], pv[P_PDD], pv[P_EOP])
     q_rp, eta_r = c.pump_flow(pv[P_DR], speed, p_r - p_rp, eta_r_tab, pv[P_SW0], pv[P_SWD],
                               pv[P_PD0], pv[P_PDD], pv[P_EOR])
+    if pv[P_MLK] != 0.0:  # beyond eq. (2.16): leakage with the pressure gradient when motoring
+        q_pp += _motoring_leakage(pv[P_DP] * speed, eta_p, p_p - p_pp, pv[P_MLK])
+        q_rp += _motoring_leakage(pv[P_DR] * speed, eta_r, p_rp - p_r, pv[P_MLK])
     alg[A_QPP] = q_pp
     alg[A_QRP] = q_rp
     alg[A_EP] = eta_p
@@ -426,6 +472,8 @@ def rhs_into(x, u, pv, tabs, alg, dx):
     """dx/dt at ``x`` into ``dx``; ``alg`` receives the algebraic variables on the way."""
     algebraic_into(x, u, pv, tabs, alg)
     derivative_into(x, u, pv, alg, dx)
+    if pv[P_MDT] != 0.0:  # beyond eq. (2.1); added here since it reads the M_eq table
+        dx[X_VEL] -= inertia_slope_acceleration(x, pv, tabs, alg[A_MEQ])
 
 
 POWER_NAMES: tuple[str, ...] = ("pump_power_piston_w", "pump_power_rod_w", "valve_power_piston_w",

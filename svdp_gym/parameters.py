@@ -65,6 +65,9 @@ PARAMETER_RANGES: Mapping[str, tuple[float, float]] = MappingProxyType({
     "atmospheric_pressure_pa": (5e4, 1.1e5),
     "bulk_modulus_pressure_floor_pa": (1e2, 1e6),
     "tank_pressure_pa": (0.0, 10e5),  # gauge; below the relief settings (checked)
+    # model options beyond the thesis: weights from 0 (the thesis' equations) to 1
+    "mass_derivative_term": (0.0, 1.0),
+    "motoring_leakage": (0.0, 1.0),
 })
 """Accepted closed range [low, high] of every :class:`SvdpParameters` field, SI units as the
 field names say. Wide physical bounds around the thesis values, not a fit: they refuse
@@ -184,6 +187,14 @@ class SvdpParameters:
     0, so pressures below 0.1 bar use the 0.1 bar value."""
     tank_pressure_pa: float = 0.0
     """p_T, gauge."""
+
+    # --- model options beyond the thesis (docs/model.md, "Model options") -------------------
+    mass_derivative_term: float = 0.0
+    """Weight of 1/2 M_eq'(x_p) v^2 in the piston equation: 0 is eq. (2.1) as printed, 1 the
+    energy-consistent d/dt(M_eq v) - 1/2 M_eq' v^2 = F."""
+    motoring_leakage: float = 0.0
+    """Weight of the motoring leakage law: 0 is eq. (2.16), Q = D eta omega in both directions;
+    1 lets a pump driven by its pressure difference leak with the gradient, Q = D omega (2 - eta)."""
 
     def __post_init__(self) -> None:
         for field in dataclasses.fields(self):
