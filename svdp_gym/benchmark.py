@@ -226,7 +226,7 @@ def _trajectories(suite: str) -> dict[str, list[tuple[str, Trajectory, bool]]]:
 
 
 SUITES = ("validation", "test")
-PURPOSE = {"validation": "checkpoint selection and tuning", "test": "reported figures only (never tuned or selected on)"}
+PURPOSE = {"validation": "checkpoint selection and tuning", "test": "reported figures only: nothing is tuned or selected on it"}
 
 
 def get_suite(name: str = "test", episodes: int | None = None) -> Suite:
@@ -452,31 +452,36 @@ def run_suite(policy_specs: Mapping[str, Any] | Sequence[Any], suite: str | Suit
     tasks = sorted(((p, c, s) for p in range(len(named)) for c, case in enumerate(cases) for s in case.seeds),
                    key=lambda t: -cases[t[1]].periods)
     results: dict[tuple[int, int, int], dict | None] = {}
-    bar = _Progress(len(tasks), f"{the_suite.name} suite", progress)
-    try:
-        if n_workers == 1:
-            runner = _Runner(cases, named, resolver)
+    label = f"{the_suite.name} suite"
+    if n_workers == 1:
+        runner = _Runner(cases, named, resolver)
+        bar = _Progress(len(tasks), label, progress)
+        try:
             for task in tasks:
                 p, c, s, m = runner.run(*task)
                 results[(p, c, s)] = m
                 bar.update()
-        else:
-            load_resolver(resolver)  # fail here, not in every worker
-            import multiprocessing
+        finally:
+            bar.close()
+    else:
+        load_resolver(resolver)  # fail here, not in every worker
+        import multiprocessing
 
-            # fork: workers start at once and scripts need no __main__ guard; this process has not
-            # built any policy (the workers resolve them), so there are no torch threads to fork
-            method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
-            context = multiprocessing.get_context(method)
-            with ProcessPoolExecutor(max_workers=min(n_workers, len(tasks)), mp_context=context,
-                                     initializer=_init_worker, initargs=(cases, named, resolver)) as pool:
-                futures = [pool.submit(_run_task, t) for t in tasks]
+        # fork: workers start at once and scripts need no __main__ guard. This process has built
+        # no policy (the workers resolve them), so there are no torch threads to fork, and the
+        # progress bar (a tqdm monitor thread) starts after the first submit has forked every worker.
+        method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
+        with ProcessPoolExecutor(max_workers=min(n_workers, len(tasks)), mp_context=multiprocessing.get_context(method),
+                                 initializer=_init_worker, initargs=(cases, named, resolver)) as pool:
+            futures = [pool.submit(_run_task, t) for t in tasks]
+            bar = _Progress(len(tasks), label, progress)
+            try:
                 for future in as_completed(futures):
                     p, c, s, m = future.result()
                     results[(p, c, s)] = m
                     bar.update()
-    finally:
-        bar.close()
+            finally:
+                bar.close()
     return build_report(the_suite, named, results, reference=reference, n_resamples=n_resamples)
 
 
@@ -576,7 +581,8 @@ def markdown(report: Mapping) -> str:
     from svdp_gym.evaluation import format_table
 
     policies = report["policies"]
-    lines = [f"# Benchmark: {report['suite']} suite ({report.get('purpose', '')})", "",
+    purpose = report.get("purpose")
+    lines = [f"# Benchmark: {report['suite']} suite" + (f", for {purpose}" if purpose else ""), "",
              "Mean over the case's episodes with the 95 % bootstrap interval in brackets (none for a single, "
              "deterministic episode); n/a: the policy does not exist for that id.", "", "## Aggregate", ""]
     rows = []
