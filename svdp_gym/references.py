@@ -54,7 +54,7 @@ def speed_limit_m_s(direction: int, params: SvdpParameters = NOMINAL, margin: fl
     motion: the 14.7 cc pump fills the annulus, A_r |v| = D_r eta_r |omega|, so |v-| <=
     omega_max D_r / (2 pi A_r) = 237.1 mm/s (the piston chamber's surplus over the 28 cc
     pump is what the valve bleeds). The 90 % default covers the volumetric efficiency at full
-    speed (97 % / 95 %, figures 2.5 and 2.6, +-2 % when randomised) and leaves a few per cent of
+    speed (97 % / 96 % at 25-40 bar, figures 2.5 and 2.6, +-2 % when randomised) and leaves a few per cent of
     servo headroom for feedback: 203.2 / 213.4 mm/s. Direction 0 (both) gives the smaller.
     """
     d = _check_direction(direction, (-1, 0, 1))
@@ -81,11 +81,11 @@ class ReferenceRanges:
     * ``min_stroke_m`` 50 mm: shorter moves hardly leave the blend; 50 mm at 20 mm/s is
       already a 2.5 s stroke.
     * ``min_speed_m_s`` 20 mm/s up to :func:`speed_limit_m_s` x ``speed_margin`` (90 %):
-      from creeping (far below the thesis' 188 mm/s, where the lowest pressure stays under
-      25 bar, figure 4.2) to what the pumps can just deliver; the thesis' 187.5 mm/s is
-      inside in both directions.
+      from creeping (at 500 rpm, about 38 mm/s, the lab pressure stayed below 25 bar,
+      figure 4.2) to what the pumps can just deliver; the thesis' 187.5 mm/s is inside in
+      both directions.
     * ``blend_time_s`` 0.2-1.5 s around the thesis' 0.8 s: peak acceleration 15/8 v / T up
-      to 1.9 m/s^2 at the top speed (the thesis' quintic: 0.44 m/s^2). A stroke too short to
+      to 2.0 m/s^2 at the top speed (the thesis' quintic: 0.44 m/s^2). A stroke too short to
       reach its speed within 2 blends gets the longest blend it can (length / speed).
     * ``initial_rest_s`` 0.2-1.5 s (thesis 1 s) and ``final_dwell_s`` 0.5-2 s (thesis 1 s
       at the far end): the start and the settling after the stroke both count.
@@ -96,7 +96,8 @@ class ReferenceRanges:
     * sinusoid: ``amplitude_m`` 20-300 mm (at most what the lowest frequency allows),
       ``frequency_hz`` 0.1-1 Hz (the top lowered so that the peak speed A 2 pi f stays
       within the smaller of the two limits), 1-4 ``cycles`` but at most ``max_periodic_s``
-      12 s of motion (one cycle at least); peak acceleration A (2 pi f)^2 <= 0.8 m/s^2.
+      12 s of motion (one cycle at least); peak acceleration A (2 pi f)^2 <= 1.3 m/s^2
+      (203 mm/s times 2 pi rad/s).
     """
 
     end_margin_m: float = 0.005

@@ -147,7 +147,7 @@ def test_bootstrap_interval_contains_the_mean_and_shrinks_with_n():
         lo, hi = bm.bootstrap_ci(x)
         assert lo < x.mean() < hi
         widths[n] = hi - lo
-        # normal approximation 2 * 1.96 / sqrt(n); measured 1.11 (n = 10) and 0.122 (n = 1000)
+        # normal approximation 2 * 1.96 s / sqrt(n) = 0.919 and 0.121; measured 0.908 (n = 10) and 0.121 (n = 1000)
         assert widths[n] == pytest.approx(2 * 1.96 * x.std() / math.sqrt(n), rel=0.25)
     assert widths[1000] < 0.2 * widths[10]
     assert bm.bootstrap_ci([3.5]) == (3.5, 3.5)
