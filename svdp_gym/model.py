@@ -8,7 +8,8 @@ as compile-time constants) and the packed parameter vector are all derived from 
 The right-hand side is split in two kernels: :func:`algebraic_into` evaluates every flow,
 bulk modulus and force at a state, :func:`derivative_into` the balance equations from
 them, so that the linearisation can hold chosen algebraic variables fixed
-(:mod:`svdp_gym.analysis`). :func:`rhs_into` composes both.
+(:mod:`svdp_gym.analysis`). :func:`rhs_into` composes both. :func:`power_into` and
+:func:`storage_into` give the power flows and stored-energy densities of the energy ledger.
 """
 from __future__ import annotations
 
@@ -353,6 +354,13 @@ def as_model(model: PlantModel | SvdpParameters | None) -> PlantModel:
 # --- the right-hand side -----------------------------------------------------------------------
 
 @njit(cache=True)
+def chamber_volumes(position, pv):
+    """(V_p, V_r): chamber plus line volume, with the position held within the stroke."""
+    inside = min(max(position, 0.0), pv[P_L])
+    return pv[P_AP] * inside + pv[P_VLP], pv[P_AR] * (pv[P_L] - inside) + pv[P_VLR]
+
+
+@njit(cache=True)
 def _motoring_leakage(ideal_flow, efficiency, outlet_minus_inlet, weight):
     """Flow to add to eq. (2.16)'s D eta omega so that a pump driven by its pressure difference
     (motoring: the flow runs from the high to the low port) leaks with the gradient: the map's
@@ -443,13 +451,11 @@ def algebraic_into(x, u, pv, tabs, alg):
 @njit(cache=True)
 def derivative_into(x, u, pv, alg, dx):
     """State derivative from the state and the algebraic variables (the balance equations)."""
-    position = min(max(x[X_POS], 0.0), pv[P_L])
     velocity = x[X_VEL]
     dx[X_POS] = velocity
     dx[X_VEL] = (pv[P_AP] * x[X_PP] - pv[P_AR] * x[X_PR] - alg[A_FF] - alg[A_FG]  # eq. (2.1)
                  + alg[A_FS]) / alg[A_MEQ]
-    volume_p = pv[P_AP] * position + pv[P_VLP]
-    volume_r = pv[P_AR] * (pv[P_L] - position) + pv[P_VLR]
+    volume_p, volume_r = chamber_volumes(x[X_POS], pv)
     dx[X_PP] = alg[A_BP] / volume_p * (  # eq. (2.5)
         alg[A_QPP] + alg[A_QP2] - alg[A_QPV] - alg[A_QP1] - alg[A_QPL] - pv[P_AP] * velocity)
     dx[X_PR] = alg[A_BR] / volume_r * (  # eq. (2.6)
@@ -476,16 +482,71 @@ def rhs_into(x, u, pv, tabs, alg, dx):
         dx[X_VEL] -= inertia_slope_acceleration(x, pv, tabs, alg[A_MEQ])
 
 
-POWER_NAMES: tuple[str, ...] = ("pump_power_piston_w", "pump_power_rod_w", "valve_power_piston_w",
-                                "valve_power_rod_w", "relief_power_w")
+# --- energy ------------------------------------------------------------------------------------
+
+POWER_NAMES: tuple[str, ...] = (
+    "pump_hydraulic_power_w", "valve_throttled_power_w", "relief_throttled_power_w",
+    "spring_check_valve_power_w", "check_valve_power_w", "suction_valve_power_w", "leakage_power_w",
+    "tank_return_power_w", "piston_power_w", "friction_power_w", "end_stop_power_w",
+)
+"""The power flows of the energy ledger (:data:`svdp_gym.integrator.ENERGY_NAMES` integrates them).
+
+Entry 0 is what the pumps deliver to the fluid, sum Q (p_out - p_in) over both pumps (< 0 while
+the fluid drives them). Entries 1-6 are dissipated: Q times the pressure drop along Q in the
+proportional valves, the relief valves, the spring check valves (V_pP, V_rP to tank), the plain
+check valves (V_pP, V_rP to the chambers), the suction check valves (tank to V_pP, V_rP) and
+the line leakage (to 0 gauge). Losses to the tank are taken against p_T; entry 7 is p_T times
+the net flow into the tank, the pressure energy the return flow carries there (0 for p_T = 0).
+Entry 8 is the fluid's power on the piston, (A_p p_p - A_r p_r) v; 9 the friction power F_f v
+(>= 0); 10 the power into the end stops, -F_stop v. With the storage rates of
+:func:`storage_into` they balance at every state (eq. 2.1, 2.5-2.8 multiplied by v and by the
+pressures): power[0] = sum(power[1:9]) + d(compression)/dt and
+power[8] = power[9] + power[10] + F_g v + M_eq v dv/dt. The lagged flows Q_p1, Q_p4 (eq. 2.10,
+2.14) may still run briefly after their valve closed, so the relief and spring check-valve
+entries can dip below 0 for a few milliseconds."""
+N_POWER = len(POWER_NAMES)
 
 
 @njit(cache=True)
 def power_into(x, alg, pv, power):
-    """Hydraulic power of each pump (into the fluid > 0) and power throttled in the valves."""
+    """The power flows of :data:`POWER_NAMES` at state ``x`` (W)."""
     p_tank = pv[P_PT]
-    power[0] = alg[A_QPP] * (x[X_PP] - x[X_PPP])
-    power[1] = alg[A_QRP] * (x[X_PRP] - x[X_PR])
-    power[2] = alg[A_QPV] * (x[X_PP] - p_tank)
-    power[3] = alg[A_QRV] * (x[X_PR] - p_tank)
-    power[4] = alg[A_QP1] * (x[X_PP] - p_tank) + alg[A_QR1] * (x[X_PR] - p_tank)
+    p_p = x[X_PP]
+    p_r = x[X_PR]
+    p_pp = x[X_PPP]
+    p_rp = x[X_PRP]
+    velocity = x[X_VEL]
+    power[0] = alg[A_QPP] * (p_p - p_pp) + alg[A_QRP] * (p_rp - p_r)
+    power[1] = alg[A_QPV] * (p_p - p_tank) + alg[A_QRV] * (p_r - p_tank)
+    power[2] = alg[A_QP1] * (p_p - p_tank) + alg[A_QR1] * (p_r - p_tank)
+    power[3] = alg[A_QP4] * (p_pp - p_tank) + alg[A_QR4] * (p_rp - p_tank)
+    power[4] = alg[A_QP2] * (p_pp - p_p) + alg[A_QR2] * (p_rp - p_r)
+    power[5] = alg[A_QP3] * (p_tank - p_pp) + alg[A_QR3] * (p_tank - p_rp)
+    power[6] = alg[A_QPL] * p_p + alg[A_QRL] * p_r
+    power[7] = p_tank * (alg[A_QPV] + alg[A_QRV] + alg[A_QP1] + alg[A_QR1] + alg[A_QP4] + alg[A_QR4]
+                         - alg[A_QP3] - alg[A_QR3])
+    power[8] = (pv[P_AP] * p_p - pv[P_AR] * p_r) * velocity
+    power[9] = alg[A_FF] * velocity
+    power[10] = -alg[A_FS] * velocity
+
+
+STORAGE_NAMES: tuple[str, ...] = (
+    "p_v_over_beta_piston_m3", "p_v_over_beta_rod_m3", "p_v_over_beta_piston_pump_m3",
+    "p_v_over_beta_rod_pump_m3", "equivalent_mass_kg", "gravity_force_n",
+)
+"""What the stored energies integrate over the state: p V / beta(p) of the four control volumes
+(their compression energy grows by p V / beta dp), M_eq (kinetic energy, M_eq v dv) and F_g
+(potential energy, F_g dx)."""
+N_STORAGE = len(STORAGE_NAMES)
+
+
+@njit(cache=True)
+def storage_into(x, alg, pv, storage):
+    """The quantities of :data:`STORAGE_NAMES` at state ``x`` from its algebraic variables."""
+    volume_p, volume_r = chamber_volumes(x[X_POS], pv)
+    storage[0] = x[X_PP] * volume_p / alg[A_BP]
+    storage[1] = x[X_PR] * volume_r / alg[A_BR]
+    storage[2] = x[X_PPP] * pv[P_VPP] / alg[A_BPP]
+    storage[3] = x[X_PRP] * pv[P_VPR] / alg[A_BRP]
+    storage[4] = alg[A_MEQ]
+    storage[5] = alg[A_FG]

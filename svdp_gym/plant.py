@@ -18,18 +18,23 @@ import numpy as np
 
 from svdp_gym.constants import CONTROL_PERIOD_S
 from svdp_gym.integrator import (  # noqa: F401 (re-exported)
-    ENERGY_NAMES, JACOBIAN_COLOURS, JACOBIAN_SPARSITY, PRESSURE_ERROR_TOLERANCE_PA, advance, jacobian_into,
-    run_open_loop,
+    ABSOLUTE_TOLERANCE, ENERGY_NAMES, IMPLICIT_STATES, JACOBIAN_COLOURS, JACOBIAN_SPARSITY, N_ENERGY,
+    RELATIVE_TOLERANCE, Workspace, advance, exact_states, jacobian_into, run_open_loop,
 )
 from svdp_gym.model import (  # noqa: F401 (re-exported)
     A_BP, A_BPP, A_BR, A_BRP, A_EP, A_ER, A_FF, A_FG, A_FS, A_MEQ, A_QP1, A_QP1S, A_QP2, A_QP3, A_QP4,
     A_QP4S, A_QPL, A_QPP, A_QPV, A_QR1, A_QR1S, A_QR2, A_QR3, A_QR4, A_QR4S, A_QRL, A_QRP, A_QRV,
-    ALGEBRAIC_NAMES, N_ALGEBRAIC, N_INPUTS, N_STATES, POWER_NAMES, STATE_NAMES, STATE_SCALE, X_POS, X_PP,
-    X_PPP, X_PR, X_PRP, X_QP1, X_QP4, X_QR1, X_QR4, X_SPP, X_SPR, X_VEL, X_W, X_WD, PlantModel,
-    algebraic_into, as_model, compile_model, derivative_into, power_into, rhs_into,
+    ALGEBRAIC_NAMES, N_ALGEBRAIC, N_INPUTS, N_POWER, N_STATES, N_STORAGE, POWER_NAMES, STATE_NAMES, STATE_SCALE,
+    STORAGE_NAMES, X_POS, X_PP, X_PPP, X_PR, X_PRP, X_QP1, X_QP4, X_QR1, X_QR4, X_SPP, X_SPR, X_VEL, X_W, X_WD,
+    PlantModel, algebraic_into, as_model, chamber_volumes, compile_model, derivative_into, power_into, rhs_into,
+    storage_into,
 )
 from svdp_gym.parameters import SvdpParameters
 from svdp_gym.tables import LookupTables
+
+
+DEFAULT_SUBSTEPS = 1
+"""Default ``substeps``: steps of at most one control period, shortened by the error control."""
 
 
 def _check_substeps(substeps: int) -> int:
@@ -39,11 +44,12 @@ def _check_substeps(substeps: int) -> int:
 
 
 def simulate(x0: np.ndarray, inputs: np.ndarray, model: PlantModel | SvdpParameters | None = None,
-             substeps: int = 2) -> np.ndarray:
-    """Open-loop run with the fast integrator: one row of ``inputs`` (N, 3) per 1 ms period.
+             substeps: int = DEFAULT_SUBSTEPS) -> np.ndarray:
+    """Open-loop run with the fast integrator: one row of ``inputs`` (N, 3) per 1 ms period,
+    steps of at most 1 ms / ``substeps``.
 
     Returns the states after each period, shape (N, 14); rows after a non-finite state are NaN.
-    Inputs are used as given (no clipping).
+    Inputs are used as given (no clipping). The same steps as :class:`SvdpPlant` from a reset.
     """
     m = as_model(model)
     x = np.array(x0, dtype=np.float64)
@@ -53,8 +59,8 @@ def simulate(x0: np.ndarray, inputs: np.ndarray, model: PlantModel | SvdpParamet
     if u.ndim != 2 or u.shape[1] != N_INPUTS:
         raise ValueError(f"inputs must have shape (N, {N_INPUTS}), got {u.shape}")
     record = np.full((u.shape[0], N_STATES), np.nan)
-    run_open_loop(x, u, m.vector, m.arrays, _check_substeps(substeps), STATE_SCALE, JACOBIAN_SPARSITY,
-                  JACOBIAN_COLOURS, record)
+    run_open_loop(x, u, m.vector, m.arrays, _check_substeps(substeps), np.zeros(N_ENERGY), Workspace().arrays,
+                  record)
     return record
 
 
@@ -121,13 +127,15 @@ class SvdpPlant:
     """
 
     def __init__(self, params: SvdpParameters = SvdpParameters(), tables: LookupTables | None = None,
-                 substeps: int = 2) -> None:
+                 substeps: int = DEFAULT_SUBSTEPS) -> None:
         self.substeps = _check_substeps(substeps)
         self._tables = tables
         self.model = compile_model(params, tables)
         self._u = np.zeros(N_INPUTS)
-        self.energy_j = np.zeros(len(ENERGY_NAMES))
-        """Running integrals since reset, see :data:`ENERGY_NAMES`."""
+        self.energy_j = np.zeros(N_ENERGY)
+        """The energy ledger since reset, see :data:`ENERGY_NAMES`."""
+        self.workspace = Workspace()
+        """The integrator's state between periods; its ``counters`` report the steps taken."""
         self.state = rest_state(0.1, self.model)
         self.time_s = 0.0
 
@@ -138,6 +146,7 @@ class SvdpPlant:
     def set_params(self, params: SvdpParameters) -> None:
         """Swap the parameters (randomisation); the state is kept."""
         self.model = compile_model(params, self._tables)
+        self.workspace.reset()
 
     def reset(self, state: np.ndarray | None = None, position_m: float = 0.1) -> np.ndarray:
         """Restart from ``state`` (copied) or from rest at ``position_m``."""
@@ -151,6 +160,7 @@ class SvdpPlant:
         self.time_s = 0.0
         self._u[:] = 0.0
         self.energy_j[:] = 0.0
+        self.workspace.reset()
         return self.state.copy()
 
     def step(self, servo_speed_ref_rad_s: float, spool_piston: float, spool_rod: float = 0.0) -> tuple[bool, StepClipping]:
@@ -174,14 +184,14 @@ class SvdpPlant:
         u[1] = spool_piston
         u[2] = spool_rod
         self.time_s += CONTROL_PERIOD_S
-        return advance(self.state, u, self.model.vector, self.model.arrays, CONTROL_PERIOD_S,
-                       self.substeps, STATE_SCALE, JACOBIAN_SPARSITY, JACOBIAN_COLOURS, self.energy_j)
+        return advance(self.state, u, self.model.vector, self.model.arrays, CONTROL_PERIOD_S, self.substeps,
+                       self.energy_j, self.workspace.arrays)
 
     def outputs(self) -> dict[str, float]:
-        """Every state and derived quantity (flows, pump hydraulic power, throttled power)."""
+        """Every state and derived quantity (flows, forces, the power flows of :data:`POWER_NAMES`)."""
         alg = np.empty(N_ALGEBRAIC)
         algebraic_into(self.state, self._u, self.model.vector, self.model.arrays, alg)
-        power = np.empty(len(POWER_NAMES))
+        power = np.empty(N_POWER)
         power_into(self.state, alg, self.model.vector, power)
         out = dict(zip(STATE_NAMES, self.state.tolist()))
         out.update(zip(ALGEBRAIC_NAMES, alg.tolist()))

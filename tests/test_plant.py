@@ -264,13 +264,13 @@ def run_for_balance(model):
     segments = [(0.2, (0.0, 0.0, 0.0)), (1.5, (-W_MAX, 0.0, 0.0)), (1.0, (2250 * RPM, 0.5, 0.0)),
                 (1.0, (-1500 * RPM, 0.3, 0.3))]
     x = pl.rest_state(0.25, model)
-    energy = np.zeros(3)
+    energy = np.zeros(pl.N_ENERGY)
+    work = pl.Workspace()
     states, inputs = [x.copy()], []
     for duration, u in segments:
         u = np.asarray(u, float)
         for _ in range(int(round(duration / BALANCE_DT_S))):
-            assert pl.advance(x, u, model.vector, model.arrays, BALANCE_DT_S, 1, md.STATE_SCALE,
-                              pl.JACOBIAN_SPARSITY, pl.JACOBIAN_COLOURS, energy)
+            assert pl.advance(x, u, model.vector, model.arrays, BALANCE_DT_S, 1, energy, work.arrays)
             states.append(x.copy())
             inputs.append(u)
     states = np.array(states)
@@ -538,10 +538,9 @@ def dense_central_difference(x, u, model):
     return jac
 
 
-def assert_jacobians_close(a, b, rtol):
+def assert_jacobians_close(a, b, rtol, scale=md.STATE_SCALE):
     """Entrywise |a - b| <= rtol |b| on entries above a threshold; a small absolute slack for the
     rest, relative to the largest entry of the row in state-scaled units."""
-    scale = md.STATE_SCALE
     a_s, b_s = a * scale[None, :] / scale[:, None], b * scale[None, :] / scale[:, None]
     row = np.abs(b_s).max(axis=1, keepdims=True) + 1e-300
     big = np.abs(b_s) > 1e-6 * row
@@ -549,38 +548,70 @@ def assert_jacobians_close(a, b, rtol):
     assert np.all(np.abs(a_s - b_s)[~big] <= 1e-6 * np.broadcast_to(row, a_s.shape)[~big])
 
 
+EXACT_STATES = np.array([i for i in range(pl.N_STATES) if i not in pl.IMPLICIT_STATES])
+
+
 def test_state_jacobian_matches_dense_difference_and_sparsity(model):
     rng = np.random.default_rng(4)
+    implicit = np.ix_(pl.IMPLICIT_STATES, pl.IMPLICIT_STATES)
+    assert sorted(pl.STATE_NAMES[i] for i in EXACT_STATES) == sorted(
+        ["servo_speed_rad_s", "servo_acceleration_rad_s2", "spool_piston", "spool_rod"])
     for _ in range(15):
         x, u = random_valid_state(rng)
         ours = dense_central_difference(x, u, model)
         theirs = analysis.state_jacobian(x, u, model)
         assert_jacobians_close(theirs, ours, 1e-6)
-        # Every coupling the model has is in the integrator's sparsity pattern.
-        assert np.all(theirs[~pl.JACOBIAN_SPARSITY] == 0.0)
+        # Every coupling among the implicit states is in the integrator's sparsity pattern ...
+        assert np.all(theirs[implicit][~pl.JACOBIAN_SPARSITY] == 0.0)
+        # ... and the servo and spools depend on nothing else, which their closed form needs.
+        assert np.all(theirs[np.ix_(EXACT_STATES, pl.IMPLICIT_STATES)] == 0.0)
 
 
 def test_coloured_jacobian_in_integrator_matches(model):
     rng = np.random.default_rng(5)
     n_colours = int(pl.JACOBIAN_COLOURS.max()) + 1
-    assert n_colours < pl.N_STATES
+    assert n_colours < len(pl.IMPLICIT_STATES)
     # Columns sharing a colour share no row.
     for colour in range(n_colours):
         members = pl.JACOBIAN_SPARSITY[:, pl.JACOBIAN_COLOURS == colour]
         assert np.all(members.sum(axis=1) <= 1)
+    implicit = np.ix_(pl.IMPLICIT_STATES, pl.IMPLICIT_STATES)
     for _ in range(15):
         x, u = random_valid_state(rng)
         x_copy = x.copy()
         f0 = np.empty(pl.N_STATES)
         alg = np.empty(pl.N_ALGEBRAIC)
         pl.rhs_into(x, u, model.vector, model.arrays, alg, f0)
-        jac = np.full((pl.N_STATES, pl.N_STATES), np.nan)
-        pl.jacobian_into(x, u, model.vector, model.arrays, f0, md.STATE_SCALE, pl.JACOBIAN_SPARSITY,
-                         pl.JACOBIAN_COLOURS, n_colours, alg, np.empty(pl.N_STATES), np.empty(pl.N_STATES), jac)
+        jac = np.full((len(pl.IMPLICIT_STATES),) * 2, np.nan)
+        pl.jacobian_into(x, u, model.vector, model.arrays, f0, alg, np.empty(pl.N_STATES), np.empty(pl.N_STATES), jac)
         assert np.array_equal(x, x_copy)
-        reference = analysis.state_jacobian(x, u, model)
+        reference = analysis.state_jacobian(x, u, model)[implicit]
         assert np.all(jac[~pl.JACOBIAN_SPARSITY] == 0.0)
-        assert_jacobians_close(jac, reference, 1e-3)
+        assert_jacobians_close(jac, reference, 1e-3, md.STATE_SCALE[pl.IMPLICIT_STATES])
+
+
+@pytest.mark.parametrize("zeta", [0.35, 0.999999, 1.0, 1.5, 5.0])
+def test_exact_servo_and_spools_match_the_rhs(model, zeta):
+    """The closed form the integrator uses for eq. (2.15) and the spool lags, under-, critically
+    and over-damped, against solve_ivp on the same rows of the right-hand side (their Jacobian
+    rows hold only themselves, test above). Measured differences < 1e-9 of the scale."""
+    params = dataclasses.replace(P, servo_damping=zeta)
+    m = pl.compile_model(params)
+    x0, _ = random_valid_state(np.random.default_rng(8))
+    u = np.array([-0.8 * W_MAX, 0.9, 0.1])
+    exact = np.flatnonzero(np.isin(np.arange(pl.N_STATES), EXACT_STATES))
+
+    def f(t, y):
+        x = x0.copy()
+        x[exact] = y
+        return pl.rhs(t, x, u, m)[exact]
+
+    for tau in (1e-5, 3e-4, 1e-3, 5e-3):
+        out = x0.copy()
+        pl.exact_states(x0, u, m.vector, tau, out)
+        sol = solve_ivp(f, (0.0, tau), x0[exact], method="DOP853", rtol=1e-12, atol=1e-12 * md.STATE_SCALE[exact])
+        assert np.allclose(out[exact], sol.y[:, -1], rtol=1e-8, atol=1e-9 * md.STATE_SCALE[exact]), (tau, out[exact])
+        assert np.array_equal(np.delete(out, exact), np.delete(x0, exact))  # nothing else is written
 
 
 # --- 10. determinism ------------------------------------------------------------------------
