@@ -4,7 +4,8 @@
 leakage with the pressure gradient when motoring), each at 1 against the thesis model (both 0):
 
 1. Table 5.1's operating points and the valve-shut equilibria at 750 mm (section 3.2).
-2. The figure 3.7 / 3.8 runs: lowest chamber pressure at the end of each run.
+2. The figure 3.7 / 3.8 runs (lowest chamber pressure) and the pressure level of appendix B.4's
+   case 1 (negative phase).
 3. The largest motoring_leakage for which a valve opening still holds p_p at 25 bar.
 4. The conservative and high-performance baselines on the quintic and ramp trajectory of each
    direction, and the energy eq. (2.1) as printed adds over each run (integral of 1/2 M_eq' v^3).
@@ -83,6 +84,12 @@ def figure_3_7_3_8() -> None:
             lowest = np.minimum(states[:, pl.X_PP], states[:, pl.X_PR]) / 1e5
             cells.append(f"{rpm:+d} rpm {lowest[0]:.2f} -> {lowest[-1]:.2f}")
         print(f"   {name:24s} " + ", ".join(cells))
+    print("   appendix B.4 case 1 (750 mm, -2250 rpm for 2 s after 0.5 s at rest): mean of both chamber pressures")
+    inputs = np.concatenate([np.zeros((500, 3)), np.tile([-2250 * RPM, 0.0, 0.0], (2000, 1))])
+    for name, options in VARIANTS.items():
+        m = model_of(options)
+        states = pl.simulate(pl.rest_state(0.750, m), inputs, m)
+        print(f"   {name:24s} {np.mean(states[500:, pl.X_PP:pl.X_PR + 1]) / 1e5:6.2f} bar")
 
 
 def reachable_motoring_leakage() -> None:

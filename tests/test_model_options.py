@@ -147,6 +147,40 @@ def test_energy_consistent_steady_state_balances_the_inertial_force():
     assert option.p_piston_bar - thesis.p_piston_bar == pytest.approx(0.143, abs=0.01)
 
 
+def b4_case_1_inputs(negative_s: float = 2.0) -> np.ndarray:
+    """Appendix B.4 case 1 from 750 mm: 0.5 s at rest, then -2250 rpm."""
+    return np.concatenate([np.zeros((500, pl.N_INPUTS)), np.tile([-2250 * RPM, 0.0, 0.0], (int(negative_s * 1000), 1))])
+
+
+def test_mass_derivative_term_barely_moves_the_b4_pressure_level():
+    """The 1 kHz integrator integrates the same right-hand side (the term is added in
+    ``model.rhs_into``): in case 1 of appendix B.4 the term moves the mean chamber pressure of the
+    negative phase by 0.01 bar (measured 30.10 -> 30.09 bar; bound 0.5 bar)."""
+    levels = {}
+    for weight in (0.0, 1.0):
+        model = with_options(mass_derivative_term=weight)
+        states = pl.simulate(pl.rest_state(0.750, model), b4_case_1_inputs(), model)
+        assert np.all(np.isfinite(states))
+        levels[weight] = np.mean(states[500:, pl.X_PP:pl.X_PR + 1]) / BAR
+    assert levels[0.0] == pytest.approx(30.1, abs=0.5)
+    assert abs(levels[1.0] - levels[0.0]) < 0.5, levels
+
+
+@pytest.mark.slow  # Radau, 2-3 s
+def test_mass_derivative_term_in_the_integrator_matches_the_reference():
+    # Measured over 0.1 s at rest and 0.5 s at -2250 rpm: velocity 0.096 % of peak, p_p 0.017
+    # bar, p_r 0.039 bar rms (bounds 0.5 % and 0.1 bar, those of the thesis-model step tests).
+    model = with_options(mass_derivative_term=1.0)
+    x0 = pl.rest_state(0.750, model)
+    _, reference = an.reference_open_loop(x0, [(0.1, np.zeros(3)), (0.5, np.array([-2250 * RPM, 0.0, 0.0]))], model)
+    inputs = np.concatenate([np.zeros((100, pl.N_INPUTS)), np.tile([-2250 * RPM, 0.0, 0.0], (500, 1))])
+    fast = pl.simulate(x0, inputs, model)
+    peak = np.max(np.abs(reference[:, pl.X_VEL]))
+    assert np.sqrt(np.mean((fast[:, pl.X_VEL] - reference[:, pl.X_VEL]) ** 2)) / peak < 0.005
+    for index in (pl.X_PP, pl.X_PR):
+        assert np.sqrt(np.mean((fast[:, index] - reference[:, index]) ** 2)) / BAR < 0.1
+
+
 # --- pump leakage when motoring ---------------------------------------------------------------
 
 def test_motoring_pump_leaks_with_the_pressure_gradient(holding_minus_2500):
