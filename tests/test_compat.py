@@ -1,7 +1,7 @@
 """The env in the RL libraries people use, each run on it as a user would (no mocks).
 
 Every library is optional: its tests skip when it is missing (the ``compat`` extra installs
-them). The user-facing snippets of docs/libraries.md are the bodies of these tests. Episodes
+them). docs/libraries.md shows the calls these tests make, test by test. Episodes
 run at ``action_repeat=20`` (287 agent steps of 20 ms for the directional ids), so that the
 few hundred steps of each test cross an episode end and the libraries' autoreset, time-limit
 bootstrapping and episode statistics are exercised too.
@@ -30,7 +30,7 @@ ENV_KWARGS = {"action_repeat": 20, "reward": {"pressure_weight_per_bar": 0.1}}
 """Plain-dict kwargs, as YAML files and command lines give them."""
 ROOT = Path(__file__).resolve().parents[1]
 ZOO_OWN_KEYS = {"n_timesteps", "n_envs", "normalize", "env_kwargs", "monitor_kwargs", "frame_stack",
-                    "env_wrapper", "vec_env_wrapper", "callback", "noise_type", "noise_std"}
+                "env_wrapper", "vec_env_wrapper", "callback", "noise_type", "noise_std"}
 """Keys rl_zoo3.exp_manager takes out of a hyperparameter block; the rest go to the algorithm."""
 
 
