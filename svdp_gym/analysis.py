@@ -92,8 +92,6 @@ def _jacobian(x, u, m, frozen, wrt):
         alg[frozen] = alg0[frozen]
         dx = np.empty(md.N_STATES)
         md.derivative_into(xv, uv, m.vector, alg, dx)
-        if m.vector[md.P_MDT] != 0.0 and md.A_MEQ not in frozen:  # as rhs_into does
-            dx[md.X_VEL] -= md.inertia_slope_acceleration(xv, m.vector, m.arrays, alg[md.A_MEQ])
         return dx
 
     base, scale = (x, md.STATE_SCALE) if wrt == "state" else (u, np.array([10.0, 1e-2, 1e-2]))
@@ -362,8 +360,8 @@ def steady_state_at_velocity(position_m: float, velocity_m_s: float,
 THESIS_STATES = (md.X_VEL, md.X_PP, md.X_PR, md.X_W, md.X_WD, md.X_SPP)
 """State vector of eq. (5.16): piston velocity, p_p, p_r, omega_m, d omega_m/dt, x_pV."""
 THESIS_FROZEN = (md.A_QP1, md.A_QR1, md.A_QP2, md.A_QR2, md.A_QP3, md.A_QR3, md.A_QP4, md.A_QR4,
-                 md.A_QP1S, md.A_QR1S, md.A_QP4S, md.A_QR4S, md.A_MEQ, md.A_FG)
-"""Chapter 5's simplifications: relief and check valves inactive, M_eq and F_g constant."""
+                 md.A_QP1S, md.A_QR1S, md.A_QP4S, md.A_QR4S, md.A_MEQ, md.A_DMEQ, md.A_FG)
+"""Chapter 5's simplifications: relief and check valves inactive, M_eq (and its slope) and F_g constant."""
 
 
 @dataclass(frozen=True)

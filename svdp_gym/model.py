@@ -103,6 +103,7 @@ ALGEBRAICS: tuple[Quantity, ...] = (
     Quantity("A_FS", "end_stop_force_n", "N", "end-stop spring-damper force"),
     Quantity("A_EP", "efficiency_piston_pump", "1", "volumetric efficiency of the 28 cc pump"),
     Quantity("A_ER", "efficiency_rod_pump", "1", "volumetric efficiency of the 14.7 cc pump"),
+    Quantity("A_DMEQ", "equivalent_mass_slope_kg_m", "kg/m", "dM_eq/dx_p, the slope of the M_eq table"),
 )
 
 
@@ -226,6 +227,7 @@ A_FF = _INDEX["A_FF"]
 A_FS = _INDEX["A_FS"]
 A_EP = _INDEX["A_EP"]
 A_ER = _INDEX["A_ER"]
+A_DMEQ = _INDEX["A_DMEQ"]
 
 P_AP = _INDEX["P_AP"]
 P_AR = _INDEX["P_AR"]
@@ -384,17 +386,6 @@ def _table_slope(values, start, step, x):
 
 
 @njit(cache=True)
-def inertia_slope_acceleration(x, pv, tabs, mass):
-    """The part 1/2 M_eq'(x_p) v^2 / M_eq of the piston acceleration that eq. (2.1) leaves out,
-    weighted by ``mass_derivative_term``. With weight 1 the piston obeys Lagrange's equation
-    d/dt(M_eq v) - 1/2 M_eq' v^2 = F, so its kinetic energy changes only by the work of the
-    forces; eq. (2.1) alone adds 1/2 M_eq' v^3 of power."""
-    meq_tab = tabs[4]
-    slope = pv[P_MS] * _table_slope(meq_tab, pv[P_X0], pv[P_XD], x[X_POS])
-    return pv[P_MDT] * 0.5 * slope * x[X_VEL] * x[X_VEL] / mass
-
-
-@njit(cache=True)
 def algebraic_into(x, u, pv, tabs, alg):
     """Every flow, bulk modulus and force of the circuit at state ``x`` (written into ``alg``)."""
     eta_p_tab, eta_r_tab, pdv_tab, cv_tab, meq_tab, fg_tab = tabs
@@ -443,6 +434,7 @@ def algebraic_into(x, u, pv, tabs, alg):
     alg[A_BPP] = c.bulk_modulus(p_pp, pv[P_BF], pv[P_EA0], pv[P_CAD], pv[P_PATM], pv[P_BFL])
     alg[A_BRP] = c.bulk_modulus(p_rp, pv[P_BF], pv[P_EA0], pv[P_CAD], pv[P_PATM], pv[P_BFL])
     alg[A_MEQ] = pv[P_MS] * c.interp_uniform_1d(meq_tab, pv[P_X0], pv[P_XD], position)
+    alg[A_DMEQ] = pv[P_MS] * _table_slope(meq_tab, pv[P_X0], pv[P_XD], position)
     alg[A_FG] = c.interp_uniform_1d(fg_tab, pv[P_X0], pv[P_XD], position)
     alg[A_FF] = c.friction_force(velocity, pv[P_BVP], pv[P_BVN], pv[P_FC], pv[P_FCS])
     alg[A_FS] = c.end_stop_force(position, velocity, pv[P_L], pv[P_KS], pv[P_DS])
@@ -453,8 +445,11 @@ def derivative_into(x, u, pv, alg, dx):
     """State derivative from the state and the algebraic variables (the balance equations)."""
     velocity = x[X_VEL]
     dx[X_POS] = velocity
-    dx[X_VEL] = (pv[P_AP] * x[X_PP] - pv[P_AR] * x[X_PR] - alg[A_FF] - alg[A_FG]  # eq. (2.1)
-                 + alg[A_FS]) / alg[A_MEQ]
+    # eq. (2.1); the last term is beyond it: with mass_derivative_term = 1 the piston obeys
+    # Lagrange's equation d/dt(M_eq v) - 1/2 M_eq' v^2 = F, so its kinetic energy 1/2 M_eq v^2
+    # changes only by the work of the forces (eq. 2.1 alone adds 1/2 M_eq' v^3 of power)
+    dx[X_VEL] = (pv[P_AP] * x[X_PP] - pv[P_AR] * x[X_PR] - alg[A_FF] - alg[A_FG] + alg[A_FS]
+                 - pv[P_MDT] * 0.5 * alg[A_DMEQ] * velocity * velocity) / alg[A_MEQ]
     volume_p, volume_r = chamber_volumes(x[X_POS], pv)
     dx[X_PP] = alg[A_BP] / volume_p * (  # eq. (2.5)
         alg[A_QPP] + alg[A_QP2] - alg[A_QPV] - alg[A_QP1] - alg[A_QPL] - pv[P_AP] * velocity)
@@ -478,8 +473,6 @@ def rhs_into(x, u, pv, tabs, alg, dx):
     """dx/dt at ``x`` into ``dx``; ``alg`` receives the algebraic variables on the way."""
     algebraic_into(x, u, pv, tabs, alg)
     derivative_into(x, u, pv, alg, dx)
-    if pv[P_MDT] != 0.0:  # beyond eq. (2.1); added here since it reads the M_eq table
-        dx[X_VEL] -= inertia_slope_acceleration(x, pv, tabs, alg[A_MEQ])
 
 
 # --- energy ------------------------------------------------------------------------------------

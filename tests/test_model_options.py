@@ -153,9 +153,10 @@ def b4_case_1_inputs(negative_s: float = 2.0) -> np.ndarray:
 
 
 def test_mass_derivative_term_barely_moves_the_b4_pressure_level():
-    """The 1 kHz integrator integrates the same right-hand side (the term is added in
-    ``model.rhs_into``): in case 1 of appendix B.4 the term moves the mean chamber pressure of the
-    negative phase by 0.01 bar (measured 30.10 -> 30.09 bar; bound 0.5 bar)."""
+    """The 1 kHz integrator integrates the same right-hand side (the term sits in
+    ``model.derivative_into``, which the integrator also calls on its own): in case 1 of appendix
+    B.4 it moves the mean chamber pressure of the negative phase by 0.01 bar (measured 30.10 ->
+    30.09 bar; bound 0.5 bar)."""
     levels = {}
     for weight in (0.0, 1.0):
         model = with_options(mass_derivative_term=weight)
