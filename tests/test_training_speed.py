@@ -1,0 +1,95 @@
+"""benchmarks/training_speed.py: the ratio it stops on, its user errors, and one set-up end to end.
+
+Measured figure: on the positive id's nominal thesis cases of the validation suite (quintic,
+ramp) the high-performance set's rms velocity error is 1.12 / 14.76 mm/s against the
+conservative set's 15.79 / 48.60 mm/s (docs/agents.md), a geometric-mean ratio of 0.147
+(``suite_ratio`` below); bound +-0.01. No test here checks a wall time.
+"""
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+SCRIPT = ROOT / "benchmarks" / "training_speed.py"
+
+
+def _module():
+    spec = importlib.util.spec_from_file_location("training_speed", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules.setdefault("training_speed", module)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.slow
+def test_ratio_to_the_conservative_reference():
+    import baselines
+
+    ts = _module()
+    sample = ts.sample_suite("positive", ["thesis_quintic/nominal", "thesis_ramp/nominal"], 1)
+    reference = ts.reference_episodes(sample)
+    own = ts.suite_ratio(baselines.make("conservative", "positive"), sample, reference)
+    assert own["ratio"] == pytest.approx(1.0, abs=1e-12)
+    fast = ts.suite_ratio(baselines.make("high_performance", "positive"), sample, reference)
+    assert fast["ratio"] == pytest.approx(0.147, abs=0.01)
+    assert fast["terminated_episodes"] == 0
+
+
+def test_unknown_case_and_setup_are_refused(capsys, tmp_path):
+    ts = _module()
+    with pytest.raises(SystemExit) as exc:
+        ts.main(["--cases", "no_such_case", "--out", str(tmp_path)])
+    assert exc.value.code == 2
+    assert "no validation case 'positive/no_such_case'" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exc:
+        ts.main(["--setups", "sb3_nothing", "--out", str(tmp_path)])
+    assert exc.value.code == 2
+    assert "unknown set-up(s) sb3_nothing" in capsys.readouterr().err
+    assert not (tmp_path / "training_speed.json").exists()
+
+
+def test_both_hyperparameter_schemas_resolve(tmp_path, monkeypatch):
+    """The project's `default` + per-id override and the zoo's complete per-id entries."""
+    ts = _module()
+    monkeypatch.setattr(ts, "HYPERPARAMS_DIR", tmp_path)
+    env_id = ts.ENV_ID_OF["positive"]
+    (tmp_path / "sac.yaml").write_text(
+        "default: {batch_size: 256, train_freq: 4, n_timesteps: 100, env_kwargs: {action_repeat: 5}}\n"
+        f"{env_id}: {{train_freq: 8}}\n")
+    assert ts._yaml("sac", env_id) == {"batch_size": 256, "train_freq": 8}
+    (tmp_path / "sac.yaml").write_text(
+        f"{env_id}: {{policy_kwargs: 'dict(net_arch=[64, 64])', learning_rate: lin_0.001, noise_type: normal}}\n")
+    assert ts._yaml("sac", env_id) == {"policy_kwargs": {"net_arch": [64, 64]}, "learning_rate": 0.001}
+
+
+@pytest.mark.slow
+def test_one_setup_end_to_end(tmp_path):
+    budget = 20
+    command = [sys.executable, str(SCRIPT), "--setups", "sb3_sac_yaml", "--budget-s", str(budget),
+               "--eval-every", "1000", "--eval-min-s", "0", "--eval-seeds", "1", "--final-seeds", "0",
+               "--cases", "thesis_quintic/nominal", "--overhead-steps", "200", "--out", str(tmp_path)]
+    done = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=900)
+    assert done.returncode == 0, done.stderr[-3000:]
+    report = json.loads((tmp_path / "training_speed.json").read_text())
+    assert report["cases"] == ["positive/thesis_quintic/nominal"]
+    assert report["env_kwargs"]["trajectory"] == "random"
+    assert set(report["vec_env_overhead"]) == {"bare_env", "dummy_1", "dummy_8", "dummy_16", "subproc_2"}
+    (row,) = report["setups"]
+    assert "error" not in row, row
+    assert row["setup"] == "sb3_sac_yaml" and row["reached"] in (True, False)
+    yaml_values = _module()._yaml("sac", report["env_id"])
+    assert row["hyperparams"]["gradient_steps"] == yaml_values["gradient_steps"] and row["torch_threads"] == 1
+    steps = [e["timesteps"] for e in row["evaluations"]]
+    assert steps == sorted(steps) and steps[0] >= 1000 and steps[-1] == row["timesteps"]
+    assert all(math.isfinite(e["ratio"]) and e["ratio"] > 0 for e in row["evaluations"])
+    if not row["reached"]:  # the budget stopped it: training time is measured without the evaluations
+        assert row["train_s"] >= budget
+    assert row["final_validation"] is None
+    assert "sb3_sac_yaml" in (tmp_path / "training_speed.md").read_text()
