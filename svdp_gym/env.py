@@ -32,6 +32,8 @@ _NEUTRAL_STEP_INFO = {"cost": _float(0.0), "cost_max": _float(0.0), **{key: _flo
 """Per-step info keys with their neutral values, also in the reset info, so that vector-env
 infos (autoreset steps included) always hold every key."""
 _RAD_S_TO_RPM = 60.0 / (2.0 * math.pi)
+REFERENCE_FAMILIES = ("stroke", "multi_segment", "sinusoid")
+"""``info["reference_family"]`` indexes this tuple (-1: a user trajectory of another family)."""
 CONDITIONS = {"lab": lab_env_kwargs}
 """Presets of ``conditions=``: name -> function giving the env kwargs they set (``svdp_gym.conditions``)."""
 assert obs_layout.SIZE == 16 and len(obs_layout.PREVIEW_STEPS) == 4, "SvdpEnv._observation assumes this layout"
@@ -140,8 +142,13 @@ class SvdpEnv(gym.Env):
     ``reward_action_rate`` and ``reward_pressure`` (without the termination penalty),
     ``throttled_power_w`` (valve + relief, mean over the step), ``action_clipped`` (entries clipped this step) and ``clipped_actions_total``.
     ``reset`` returns the state and reference keys, every other per-step key at its neutral
-    value (0), so vector-env infos always hold them, ``remaining_periods`` and, with
-    ``trajectory="random"``, ``reference``: the drawn reference as a dict of plain values.
+    value (0), so vector-env infos always hold them. Reset and step infos also carry
+    ``remaining_periods`` and a summary of the episode's reference, the same all episode:
+    ``reference_family`` (index into ``REFERENCE_FAMILIES``; the thesis strokes count as
+    "stroke", the full thesis trajectory as "multi_segment"), ``reference_start_m``,
+    ``reference_end_m``, ``reference_peak_speed_m_s`` and ``reference_duration_s``; the full
+    description of a drawn reference (plain values) is ``env.unwrapped.trajectory.description``.
+    Reset and step infos hold the same keys, all numpy scalars, as TorchRL's batched envs need.
     The episode's parameters (randomised or not) are ``env.unwrapped.params``, its servo
     limit ``env.unwrapped.servo_speed_limit_rad_s``. With sensor noise the position sensor
     and its SA2 estimator run every 1 ms period, also when ``action_repeat > 1``.
@@ -317,9 +324,8 @@ class SvdpEnv(gym.Env):
             self._record(s, 0)
         info = self._state_info(s, 0)
         info.update(_NEUTRAL_STEP_INFO)
-        info["remaining_periods"] = self._episode_periods
-        if self.random_reference:
-            info["reference"] = dict(self.trajectory.description)
+        info["remaining_periods"] = _int(self._episode_periods)
+        info.update(self._reference_info)
         return self._observation(s, 0), info
 
     def step(self, action):
@@ -421,6 +427,8 @@ class SvdpEnv(gym.Env):
         info["throttled_power_w"] = _float(power_sum / n)
         info["action_clipped"] = _int(clipped)
         info["clipped_actions_total"] = _int(self._clip_count)
+        info["remaining_periods"] = _int(end - k if end > k else 0)
+        info.update(self._reference_info)
         if terminated:
             remaining = end - k if end > k else 0
             reward += termination_penalty(-(-remaining // self.action_repeat))  # ceil: agent steps left
@@ -457,6 +465,14 @@ class SvdpEnv(gym.Env):
         self._ref_position = traj.position_m.tolist() + [float(traj.position_m[-1])] * len(pad)
         self._ref_velocity = traj.velocity_m_s.tolist() + pad
         self._ref_acceleration = traj.acceleration_m_s2.tolist() + pad
+        family = traj.description.get("family", "stroke" if traj.direction else "multi_segment")
+        self._reference_info = {
+            "reference_family": _int(REFERENCE_FAMILIES.index(family) if family in REFERENCE_FAMILIES else -1),
+            "reference_start_m": _float(traj.position_m[0]),
+            "reference_end_m": _float(traj.position_m[-1]),
+            "reference_peak_speed_m_s": _float(np.max(np.abs(traj.velocity_m_s))),
+            "reference_duration_s": _float(traj.duration_s),
+        }
 
     def _state_info(self, s: list[float], k: int) -> dict[str, Any]:
         return {

@@ -417,7 +417,8 @@ def test_info_keys_and_plain_python_types():
         env = gym.make(env_id, **kwargs)
         _, _, infos, terminated, truncated = rollout(env, lambda o: feed_forward(o, 1.0, 5.0), max_steps=None)
         assert truncated and not terminated
-        assert type(infos[0]["remaining_periods"]) is int
+        assert type(infos[0]["remaining_periods"]) is np.int64
+        assert set(infos[0]) == set(infos[1]), "reset and step infos hold the same keys (TorchRL's batched envs)"
         assert set(STEP_INFO_KEYS) <= set(infos[0]), "the reset info holds every per-step key"
         for info in infos[1:]:
             for key in STEP_INFO_KEYS:
@@ -430,7 +431,7 @@ def test_info_keys_and_plain_python_types():
         for key in METRIC_KEYS:
             assert key in metrics
         assert all(type(v) is float for v in metrics.values()), {k: type(v) for k, v in metrics.items()}
-        assert all(_plain(v) for k, v in infos[0].items() if k != "remaining_periods")
+        assert all(_plain(v) for v in infos[0].values())
 
 
 def test_cost_is_the_limit_excess_in_bar():
@@ -694,12 +695,18 @@ def test_random_reference_is_drawn_per_reset_and_reproduced_by_the_seed(env_id):
     env = gym.make(env_id, trajectory="random")
     _, first = env.reset(seed=7)
     ref_first = env.unwrapped.trajectory
+    description = dict(ref_first.description)
     _, second = env.reset()
-    assert first["reference"] != second["reference"]
+    assert env.unwrapped.trajectory.description != description
+    assert second["reference_duration_s"] != first["reference_duration_s"]
     _, again = env.reset(seed=7)
-    assert again["reference"] == first["reference"]
-    assert env.unwrapped.trajectory == ref_first
-    assert all(type(v) in (float, int, str) for v in first["reference"].values())
+    assert env.unwrapped.trajectory == ref_first and env.unwrapped.trajectory.description == description
+    assert all(type(v) in (float, int, str) for v in description.values())
+    assert first["reference_start_m"] == ref_first.position_m[0]
+    assert env_module.REFERENCE_FAMILIES[first["reference_family"]] == description["family"]
+    step_info = env.step(np.zeros(2, dtype=np.float32))[4]
+    assert {k: step_info[k] for k in first if k.startswith("reference_") and k not in STEP_INFO_KEYS} == {
+        k: again[k] for k in first if k.startswith("reference_") and k not in STEP_INFO_KEYS}
     sign = svdp_gym.constants.DIRECTION_SIGNS[svdp_gym.ENV_IDS[env_id]]
     velocity = ref_first.velocity_m_s
     if sign:
