@@ -384,7 +384,7 @@ def _make_reporting_evaluation():
                 shutil.copy(self.out / "best_model.zip", ckpt / "best_model.zip")
             write_json(ckpt / "state.json", {"timesteps": self.num_timesteps, "best": self.best, "last": self.last})
             metrics = {"timesteps": self.num_timesteps, **self.tags,
-                       **{f"own_variant_{k}": m.get(k, math.nan) for k in self.logged}}
+                       **{f"periodic_{k}": m.get(k, math.nan) for k in self.logged}}
             if self.validate is not None:
                 metrics.update(self.validate(ckpt / "model.zip", final))
             self.report(metrics, ckpt, final)
