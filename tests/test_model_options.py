@@ -155,8 +155,8 @@ def b4_case_1_inputs(negative_s: float = 2.0) -> np.ndarray:
 def test_mass_derivative_term_barely_moves_the_b4_pressure_level():
     """The 1 kHz integrator integrates the same right-hand side (the term sits in
     ``model.derivative_into``, which the integrator also calls on its own): in case 1 of appendix
-    B.4 it moves the mean chamber pressure of the negative phase by 0.01 bar (measured 30.10 ->
-    30.09 bar; bound 0.5 bar)."""
+    B.4 it moves the mean chamber pressure of the negative phase by 0.02 bar (measured 30.13 ->
+    30.11 bar; bound 0.5 bar)."""
     levels = {}
     for weight in (0.0, 1.0):
         model = with_options(mass_derivative_term=weight)
@@ -169,8 +169,8 @@ def test_mass_derivative_term_barely_moves_the_b4_pressure_level():
 
 @pytest.mark.slow  # Radau, 2-3 s
 def test_mass_derivative_term_in_the_integrator_matches_the_reference():
-    # Measured over 0.1 s at rest and 0.5 s at -2250 rpm: velocity 0.096 % of peak, p_p 0.017
-    # bar, p_r 0.039 bar rms (bounds 0.5 % and 0.1 bar, those of the thesis-model step tests).
+    # Measured over 0.1 s at rest and 0.5 s at -2250 rpm: velocity 0.0017 % of peak, p_p 0.0011
+    # bar, p_r 0.0022 bar rms (bounds 0.5 % and 0.1 bar).
     model = with_options(mass_derivative_term=1.0)
     x0 = pl.rest_state(0.750, model)
     _, reference = an.reference_open_loop(x0, [(0.1, np.zeros(3)), (0.5, np.array([-2250 * RPM, 0.0, 0.0]))], model)
