@@ -57,12 +57,14 @@ def steady_states() -> None:
             plus = an.steady_state(x, 2500 * RPM, model=m)
             residuals += [op.residual, hold.residual, plus.residual]
             print(f"     {1e3 * x:3.0f} mm  {minus} | holding {hold.p_piston_bar:6.3f} / {hold.p_rod_bar:6.3f} "
-                  f"| +2500 rpm {plus.p_piston_bar:6.4f} / {plus.p_rod_bar:6.4f}, {1e3 * plus.piston_velocity_m_s:6.2f} mm/s")
+                  f"| +2500 rpm {plus.p_piston_bar:6.4f} / {plus.p_rod_bar:6.4f}, "
+                  f"{1e3 * plus.piston_velocity_m_s:6.2f} mm/s")
         for rpm in (-250, -1000, -3000):
             op = an.steady_state(0.750, rpm * RPM, model=m)
             print(f"     750 mm, {rpm:5d} rpm, valve shut: p_p {op.p_piston_bar:7.3f}, p_r {op.p_rod_bar:7.3f}, "
                   f"v {1e3 * op.piston_velocity_m_s:7.2f} mm/s")
-        print(f"     largest scaled derivative at the table 5.1 points: {min(residuals):.1e} to {max(residuals):.1e} 1/s")
+        print(f"     largest scaled derivative at the table 5.1 points: {min(residuals):.1e} to "
+              f"{max(residuals):.1e} 1/s")
 
 
 def moving_start(position_m: float, speed_rpm: float, m: md.PlantModel) -> tuple[np.ndarray, float]:

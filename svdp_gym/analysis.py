@@ -345,8 +345,9 @@ def steady_state_at_velocity(position_m: float, velocity_m_s: float,
         return found[speed].piston_velocity_m_s - velocity_m_s
 
     if error(-limit) * error(limit) > 0.0:
+        low, high = found[-limit].piston_velocity_m_s, found[limit].piston_velocity_m_s
         raise ValueError(f"velocity_m_s={velocity_m_s} is out of reach: within the servo limit the piston settles "
-                         f"between {found[-limit].piston_velocity_m_s:.4g} and {found[limit].piston_velocity_m_s:.4g} m/s")
+                         f"between {low:.4g} and {high:.4g} m/s")
     speed = optimize.brentq(error, -limit, limit, xtol=1e-9, rtol=4 * np.finfo(float).eps)
     if speed not in found:
         error(speed)
