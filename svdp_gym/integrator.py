@@ -25,7 +25,7 @@ solution for error control; one LU factorisation per step length.
   produce (:data:`ENERGY_NAMES`).
 
 The kernels take the packed model (``pv``, ``tabs`` of :class:`svdp_gym.model.PlantModel`) and
-a :class:`Workspace` (Jacobian, factorisation, step length and the algebraic variables at the
+a :class:`Workspace` (Jacobian, factorisation, step length, and the right-hand side at the
 last state); :mod:`svdp_gym.plant` wraps them.
 """
 from __future__ import annotations
@@ -37,8 +37,8 @@ from numba import njit
 
 from svdp_gym.constants import CONTROL_PERIOD_S
 from svdp_gym.model import (
-    N_ALGEBRAIC, N_POWER, N_STATES, N_STORAGE, STATE_SCALE, P_PATM, P_TPDV, P_WN, P_ZETA, X_POS, X_PP, X_PPP, X_PR, X_PRP,
-    X_QP1, X_QP4, X_QR1, X_QR4, X_SPP, X_SPR, X_VEL, X_W, X_WD, derivative_into, power_into, rhs_into,
+    N_ALGEBRAIC, N_POWER, N_STATES, N_STORAGE, P_MDT, P_PATM, P_TPDV, P_WN, P_ZETA, STATE_SCALE, X_POS, X_PP,
+    X_PPP, X_PR, X_PRP, X_QP1, X_QP4, X_QR1, X_QR4, X_SPP, X_SPR, X_VEL, X_W, X_WD, power_into, rhs_into,
     storage_into,
 )
 
@@ -332,8 +332,9 @@ def _step(x, u, pv, tabs, h, lu, piv, f0, power0, alg, stages, power_stages, xt,
 
 class Workspace:
     """What the integrator keeps between control periods: the Jacobian and the factorised W,
-    the proposed step length, and the algebraic variables at the state the last call ended at
-    (reused when the next call starts from that state). :meth:`reset` forgets all of it, so a
+    the proposed step length, and the algebraic variables and right-hand side at the state the
+    last call ended at (reused when the next call starts from that state: the implicit rows do
+    not depend on the input). :meth:`reset` forgets all of it, so a
     run from a reset workspace does not depend on what ran before."""
 
     __slots__ = ("arrays",)
@@ -341,11 +342,11 @@ class Workspace:
     def __init__(self) -> None:
         self.arrays = (np.zeros((N_IMPLICIT, N_IMPLICIT)), np.zeros((N_IMPLICIT, N_IMPLICIT)),
                        np.zeros(N_IMPLICIT, dtype=np.int64), np.zeros(4), np.zeros(N_STATES),
-                       np.zeros(N_ALGEBRAIC), np.zeros(4, dtype=np.int64))
+                       np.zeros(N_ALGEBRAIC), np.zeros(N_STATES), np.zeros(4, dtype=np.int64))
         self.reset()
 
     def reset(self) -> None:
-        jac, lu, piv, control, x_cache, alg_cache, counters = self.arrays
+        control, counters = self.arrays[3], self.arrays[7]
         control[:] = (0.0, -1.0, 1e9, 0.0)  # proposed step (none), factorised step (none), age, cache valid
         counters[:] = 0
 
@@ -353,7 +354,7 @@ class Workspace:
     def counters(self) -> dict[str, int]:
         """Accepted and rejected steps, Jacobians and factorisations since the last reset."""
         return dict(zip(("accepted_steps", "rejected_steps", "jacobians", "factorisations"),
-                        self.arrays[6].tolist()))
+                        self.arrays[7].tolist()))
 
 
 ENERGY_NAMES = (
@@ -371,7 +372,8 @@ each); 11-13 are summed over the state changes of the accepted steps (trapezoids
   energy stored in the fluid (> 0 while the pressures rise);
 - ``potential_energy_j``: int F_g dx, the load's potential energy (F_g > 0 against extension);
 - ``kinetic_energy_j``: int M_eq(x) v dv, the work spent accelerating the equivalent mass (eq.
-  2.1 leaves out the Coriolis term of a position-dependent mass, section 2.1.7).
+  2.1 leaves out the term of a position-dependent mass, section 2.1.7), plus int 1/2 v^2 dM_eq
+  weighted by ``mass_derivative_term``: with that option on it is the change of 1/2 M_eq v^2.
 
 The ledger closes: pump hydraulic = valve + relief + spring check + check + suction + leakage
 + tank return + compression + piston work, and piston work = friction + end stop + potential
@@ -383,15 +385,18 @@ _KINETIC = ENERGY_NAMES.index("kinetic_energy_j")
 
 
 @njit(cache=True)
-def _add_stored_energy(x0, x1, storage0, storage1, energy):
-    """Trapezoids in the state of the stored energies between ``x0`` and ``x1``."""
+def _add_stored_energy(x0, x1, storage0, storage1, mass_derivative_term, energy):
+    """Trapezoids in the state of the stored energies between ``x0`` and ``x1`` (the kinetic one
+    exact for ``mass_derivative_term`` = 1)."""
     compression = 0.0
     for k in range(4):
         compression += 0.5 * (storage0[k] + storage1[k]) * (x1[X_PP + k] - x0[X_PP + k])
     energy[_COMPRESSION] += compression
     energy[_POTENTIAL] += 0.5 * (storage0[5] + storage1[5]) * (x1[X_POS] - x0[X_POS])
-    energy[_KINETIC] += (0.5 * (storage0[4] + storage1[4]) * 0.5 * (x0[X_VEL] + x1[X_VEL])
-                         * (x1[X_VEL] - x0[X_VEL]))
+    v0 = x0[X_VEL]
+    v1 = x1[X_VEL]
+    energy[_KINETIC] += (0.25 * (storage0[4] + storage1[4]) * (v0 + v1) * (v1 - v0)
+                         + mass_derivative_term * 0.25 * (v0 * v0 + v1 * v1) * (storage1[4] - storage0[4]))
 
 
 @njit(cache=True)
@@ -401,7 +406,7 @@ def advance(x, u, pv, tabs, duration, substeps, energy, work):
 
     ``work`` is :attr:`Workspace.arrays`. Returns False if the state stopped being finite
     (``x`` then holds the last finite step, partly advanced)."""
-    jac, lu, piv, control, x_cache, alg_cache, counters = work
+    jac, lu, piv, control, x_cache, alg_cache, f_cache, counters = work
     alg = np.empty(N_ALGEBRAIC)
     f0 = np.empty(N_STATES)
     fj = np.empty(N_STATES)
@@ -428,10 +433,11 @@ def advance(x, u, pv, tabs, duration, substeps, energy, work):
             if x[k] != x_cache[k]:
                 cached = False
                 break
-    if cached:  # the algebraic variables do not depend on the input
+    if cached:  # the algebraic variables and the implicit rows of f do not depend on the input
         for k in range(N_ALGEBRAIC):
             alg[k] = alg_cache[k]
-        derivative_into(x, u, pv, alg, f0)
+        for k in range(N_STATES):
+            f0[k] = f_cache[k]
     else:
         rhs_into(x, u, pv, tabs, alg, f0)
     power_into(x, alg, pv, power0)
@@ -479,7 +485,7 @@ def advance(x, u, pv, tabs, duration, substeps, energy, work):
         rhs_into(x, u, pv, tabs, alg, f0)
         power_into(x, alg, pv, power0)
         storage_into(x, alg, pv, storage1)
-        _add_stored_energy(x_old, x, storage0, storage1, energy)
+        _add_stored_energy(x_old, x, storage0, storage1, pv[P_MDT], energy)
         for k in range(N_STORAGE):
             storage0[k] = storage1[k]
         growth = _SAFETY * error ** (-1.0 / 3.0) if error > 0.0 else _MAX_GROWTH
@@ -495,6 +501,8 @@ def advance(x, u, pv, tabs, duration, substeps, energy, work):
         x_cache[k] = x[k]
     for k in range(N_ALGEBRAIC):
         alg_cache[k] = alg[k]
+    for k in range(N_STATES):
+        f_cache[k] = f0[k]
     return True
 
 

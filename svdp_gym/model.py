@@ -489,7 +489,8 @@ the fluid drives them). Entries 1-6 are dissipated: Q times the pressure drop al
 proportional valves, the relief valves, the spring check valves (V_pP, V_rP to tank), the plain
 check valves (V_pP, V_rP to the chambers), the suction check valves (tank to V_pP, V_rP) and
 the line leakage (to 0 gauge). Losses to the tank are taken against p_T; entry 7 is p_T times
-the net flow into the tank, the pressure energy the return flow carries there (0 for p_T = 0).
+the net flow into the tank, the pressure energy the return flow carries there (0 for p_T = 0;
+< 0 while the tank supplies more than it receives, e.g. the leakage volume).
 Entry 8 is the fluid's power on the piston, (A_p p_p - A_r p_r) v; 9 the friction power F_f v
 (>= 0); 10 the power into the end stops, -F_stop v. With the storage rates of
 :func:`storage_into` they balance at every state (eq. 2.1, 2.5-2.8 multiplied by v and by the

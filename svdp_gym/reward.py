@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from svdp_gym.constants import PRESSURE_LIMIT_BAR
+from svdp_gym.integrator import ENERGY_NAMES
 
 BAR = 1e5
 
@@ -102,7 +103,15 @@ def termination_penalty(remaining_periods: int) -> float:
 
 
 class EpisodeMetrics:
-    """Running metrics over the trajectory's evaluation window (SI inside, mm and bar out)."""
+    """Running metrics over the trajectory's evaluation window (SI inside, mm and bar out).
+
+    ``energy_start`` / ``energy_end`` are snapshots of the plant's energy ledger
+    (:data:`svdp_gym.integrator.ENERGY_NAMES`); :meth:`summary` reports each term's change over
+    the window under its ledger name, the pump's as ``hydraulic_energy_j``. Signs as in the
+    ledger: losses > 0, stored and piston energies > 0 while they grow, and
+    ``hydraulic_energy_j`` = valve + relief + spring check + check + suction + leakage + tank
+    return + compression + piston work, ``piston_work_j`` = friction + end stop + potential +
+    kinetic, each up to the integrator's error."""
 
     __slots__ = ("samples", "velocity_sq", "velocity_max", "position_sq", "position_max",
                  "pressure_sq", "limit_samples", "limit_max_bar", "energy_start", "energy_end", "dt")
@@ -134,8 +143,9 @@ class EpisodeMetrics:
 
     def summary(self) -> dict[str, float]:
         n = max(self.samples, 1)
-        start = self.energy_start if self.energy_start is not None else (0.0, 0.0, 0.0)
+        start = self.energy_start if self.energy_start is not None else (0.0,) * len(ENERGY_NAMES)
         end = self.energy_end if self.energy_end is not None else start
+        energy = {name: end[i] - start[i] for i, name in enumerate(ENERGY_NAMES)}
         return {
             "rms_velocity_error_mm_s": 1e3 * math.sqrt(self.velocity_sq / n),
             "max_velocity_error_mm_s": 1e3 * self.velocity_max,
@@ -144,8 +154,7 @@ class EpisodeMetrics:
             "rms_p_piston_error_to_25bar_bar": math.sqrt(self.pressure_sq / n) / BAR,
             "time_above_limit_s": self.limit_samples * self.dt,
             "max_limit_excess_bar": self.limit_max_bar,
-            "hydraulic_energy_j": end[0] - start[0],
-            "valve_throttled_energy_j": end[1] - start[1],
-            "relief_throttled_energy_j": end[2] - start[2],
+            "hydraulic_energy_j": energy.pop("pump_hydraulic_energy_j"),
+            **energy,
             "window_duration_s": self.samples * self.dt,
         }
