@@ -260,6 +260,7 @@ def test_cli_refuses_ray_with_evaluate(capsys):
     assert "--ray" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_single_machine_workflow_does_not_import_ray():
     """The env, train.py's modules and agents.distributed itself load without Ray (installed here)."""
     code = ("import sys, gymnasium as gym, svdp_gym, agents.cli, agents.training, agents.benchmark, agents.distributed; "
