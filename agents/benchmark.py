@@ -1,7 +1,8 @@
 """Run the benchmark suites (:mod:`svdp_gym.benchmark`) on baselines and saved agents.
 
-    python -c "import agents.benchmark as b; b.main(['--benchmark', 'conservative', 'high_performance'])"
-    ... main(['--benchmark', 'high_performance', 'agents/trained/sac_SvDP-Positive-v0.zip', '--suite', 'validation'])
+    python train.py --benchmark conservative high_performance               # the test suite
+    python train.py --benchmark agents/trained/sac_SvDP-Positive-v0.zip --suite validation --seeds 3
+    python -m agents.benchmark --benchmark high_performance --cases 'positive/*' --out runs/hp
 
 A policy is a baseline name (``conservative``, ``high_performance``, ``blended``) or the path
 of a saved agent (its zip, json or run directory). Each applies to the ids it exists for:
@@ -12,9 +13,11 @@ Writes ``OUT/benchmark.json``, ``benchmark.md`` and ``benchmark.png`` and prints
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import fnmatch
 import sys
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Mapping, Sequence
 
 import baselines  # imported here, so that the forked benchmark workers inherit it (scipy takes seconds)
 from svdp_gym import benchmark as bm
@@ -47,6 +50,49 @@ def resolve_policy(spec: Any, direction: str) -> Any:
     return policy
 
 
+def select_cases(suite: bm.Suite, case_globs: Sequence[str] | None = None,
+                 directions: Sequence[str] | None = None) -> bm.Suite:
+    """``suite`` with only the cases whose name matches one of ``case_globs`` and whose direction
+    is in ``directions`` (None: no restriction)."""
+    cases = tuple(c for c in suite.cases if (not case_globs or any(fnmatch.fnmatch(c.name, g) for g in case_globs))
+                  and (not directions or c.direction in directions))
+    if not cases:
+        raise ValueError(f"no {suite.name}-suite case matches {list(case_globs or [])} in the directions "
+                         f"{list(directions or ENV_IDS.values())}; case names look like {suite.cases[0].name!r}")
+    return dataclasses.replace(suite, cases=cases)
+
+
+def check_specs(specs: Sequence[str]) -> dict[str, str]:
+    """Policy name -> spec, the conservative reference first; ValueError on an unknown or doubled one."""
+    named: dict[str, str] = {}
+    for spec in specs:
+        name = bm.spec_name(spec)
+        if not (Path(spec).exists() or spec in baselines.available()):
+            raise ValueError(f"{spec!r} is neither a baseline ({', '.join(baselines.available())}) "
+                             "nor an existing path")
+        if name in named:
+            raise ValueError(f"two policies are named {name!r}")
+        named[name] = spec
+    if bm.REFERENCE_POLICY not in named:
+        named = {bm.REFERENCE_POLICY: bm.REFERENCE_POLICY, **named}
+    return named
+
+
+def run(specs: Mapping[str, Any], out: Path, suite: str = "test", seeds: int | None = None,
+        case_globs: Sequence[str] | None = None, workers: int | None = None, progress: bool = True,
+        directions: Sequence[str] | None = None) -> dict:
+    """Run ``specs`` (name -> spec) on the suite (optionally a subset of its cases, see
+    :func:`select_cases`), write the report into ``out`` and print its tables; returns the report."""
+    the_suite = select_cases(bm.get_suite(suite, seeds), case_globs, directions)
+    print(f"{the_suite.name} suite: {len(the_suite.cases)} cases, {the_suite.episodes()} episodes per policy, "
+          f"{len(specs)} policies", flush=True)
+    report = bm.run_suite(dict(specs), the_suite, workers=workers, progress=progress, resolver=RESOLVER)
+    paths = bm.write_report(report, out)
+    print(bm.markdown(report))
+    print("wrote " + ", ".join(str(p) for p in paths.values()), flush=True)
+    return report
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="agents.benchmark", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -56,38 +102,25 @@ def parser() -> argparse.ArgumentParser:
                    help="test (reported figures only) or validation (selection and tuning); default test")
     p.add_argument("--seeds", type=int, default=None,
                    help=f"episodes per stochastic case (default {bm.DEFAULT_EPISODES})")
+    p.add_argument("--cases", nargs="+", default=None, metavar="GLOB",
+                   help="only the cases matching these globs, e.g. 'positive/*' or '*/thesis_*/nominal'")
     p.add_argument("--out", default=None, help="output directory (default runs/benchmark_<suite>)")
     p.add_argument("--workers", type=int, default=None, help="worker processes (default: all available cores)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+def main(argv: Sequence[str] | None = None, prog: str = "agents.benchmark") -> int:
+    """``--benchmark POLICY ... [--suite] [--seeds] [--cases] [--out] [--workers]``; 2 on a user error."""
     args = parser().parse_args(argv)
-    specs: dict[str, Any] = {}
-    for spec in args.benchmark:
-        name = bm.spec_name(spec)
-        if not (Path(spec).exists() or spec in _baseline_names()):
-            print(f"agents.benchmark: {spec!r} is neither a baseline ({', '.join(_baseline_names())}) "
-                  "nor an existing path", file=sys.stderr)
-            return 2
-        if name in specs:
-            print(f"agents.benchmark: two policies are named {name!r}", file=sys.stderr)
-            return 2
-        specs[name] = spec
-    if bm.REFERENCE_POLICY not in specs:
-        specs = {bm.REFERENCE_POLICY: bm.REFERENCE_POLICY, **specs}
-    out = Path(args.out) if args.out else Path("runs") / f"benchmark_{args.suite}"
-    report = bm.run_suite(specs, suite=args.suite, seeds=args.seeds, workers=args.workers,
-                          progress=not args.no_progress, resolver=RESOLVER)
-    paths = bm.write_report(report, out)
-    print(bm.markdown(report))
-    print("wrote " + ", ".join(str(p) for p in paths.values()))
+    try:
+        specs = check_specs(args.benchmark)
+        out = Path(args.out) if args.out else Path("runs") / f"benchmark_{args.suite}"
+        run(specs, out, args.suite, args.seeds, args.cases, args.workers, progress=not args.no_progress)
+    except ValueError as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return 2
     return 0
-
-
-def _baseline_names() -> list[str]:
-    return baselines.available()
 
 
 if __name__ == "__main__":

@@ -1,4 +1,4 @@
-"""The command line of ``train.py``: train (default), ``--evaluate`` or ``--compare``.
+"""The command line of ``train.py``: train (default), ``--evaluate``, ``--benchmark`` or ``--compare``.
 
 User errors (unknown id / algo / baseline, bad kwarg, missing file) are :class:`ConfigError`;
 :func:`main` prints them as one line on stderr and returns exit code 2.
@@ -11,12 +11,12 @@ from pathlib import Path
 
 from svdp_gym.trajectories import KINDS
 
-from .compare import check_rows, compare, comparison_variant, default_out_dir, extra_agent
 from .config import ALGOS, DEFAULT_ALGO, DEFAULT_ENV, ENV_ID_OF, ConfigError, direction_of, parse_kwargs
 from .evaluation import evaluate_spec
 
 PROG = "train.py"
-DESCRIPTION = "Train an RL agent on an SvDP variant and compare it with the thesis baselines."
+DESCRIPTION = "Train an RL agent on an SvDP variant and report it with the thesis baselines on the test suite."
+SUITES = ("test", "validation")
 
 
 def parser(prog: str = PROG) -> argparse.ArgumentParser:
@@ -35,41 +35,66 @@ def parser(prog: str = PROG) -> argparse.ArgumentParser:
                         "a residual set in the YAML")
     p.add_argument("--residual-scale", type=float, nargs="+", default=None,
                    help="residual scale, one value or one per action dimension (default: YAML)")
-    p.add_argument("--eval-freq", type=int, default=None, help="periodic evaluation every N agent steps (default: YAML)")
+    p.add_argument("--eval-freq", type=int, default=None,
+                   help="periodic evaluation on the validation sample every N agent steps (default: project.yaml)")
     p.add_argument("--checkpoint-freq", type=int, default=None, help="checkpoint every N agent steps (default: YAML)")
+    p.add_argument("--tensorboard", default=None, metavar="DIR",
+                   help="also log to TensorBoard under DIR/<run name> (open with: tensorboard --logdir DIR)")
     p.add_argument("--out", default=None, help="output directory (default runs/<algo>_<envname>_<seed>_<timestamp>/)")
     p.add_argument("--evaluate", default=None, metavar="PATH|BASELINE",
                    help="evaluate a saved agent (its zip, json or run dir) or a baseline, without training")
+    p.add_argument("--benchmark", nargs="+", default=None, metavar="POLICY",
+                   help="run the benchmark suite on these baselines and/or saved agent paths (no training)")
     p.add_argument("--compare", action="store_true",
-                   help="print the comparison table of the baselines and the shipped agents (no training)")
+                   help="the test-suite report of the baselines and the shipped agents (no training)")
+    p.add_argument("--suite", choices=SUITES, default="test",
+                   help="with --benchmark / --compare: test (reported figures) or validation (tuning); default test")
+    p.add_argument("--workers", type=int, default=None,
+                   help="benchmark worker processes (default: all cores; after training: project.yaml, 2)")
     p.add_argument("--agent", action="append", metavar="PATH", help="with --compare: add a saved agent")
     p.add_argument("--no-shipped", action="store_true", help="with --compare: leave out the shipped agents")
-    p.add_argument("--directions", nargs="+", default=list(ENV_ID_OF), help="with --compare: directions")
-    p.add_argument("--trajectories", nargs="+", default=list(KINDS), help="with --compare: trajectories")
-    p.add_argument("--plot-dir", default=None, help="with --compare: where the trace plots go (default --out)")
+    p.add_argument("--directions", nargs="+", default=list(ENV_ID_OF),
+                   help="with --compare: the directions whose cases run (and are plotted)")
+    p.add_argument("--trajectories", nargs="+", default=list(KINDS), help="with --compare --plot-dir: trajectories")
+    p.add_argument("--plot-dir", default=None,
+                   help="with --compare: also plot every policy on the nominal thesis trajectories into this folder")
     p.add_argument("--plot-prefix", default="comparison", help="with --compare: file name prefix of the plots")
     p.add_argument("--episodes", type=int, default=1,
-                   help="evaluation episodes per policy and variant (seeds eval-seed, eval-seed+1, ...; default 1: "
-                        "the nominal env is deterministic)")
+                   help="--evaluate / final own-variant evaluation: episodes (seeds eval-seed, eval-seed+1, ...)")
     p.add_argument("--eval-seed", type=int, default=0)
-    p.add_argument("--no-compare", action="store_true", help="after training, skip the comparison table")
-    p.add_argument("--compare-own-direction", action="store_true",
-                   help="after training, compare on the agent's direction only")
+    p.add_argument("--no-compare", action="store_true", help="after training, skip the test-suite report")
     p.add_argument("--no-progress-bar", action="store_true")
     p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
-    ray = p.add_argument_group("training on Ray (agents.distributed, docs/distributed.md; the 'distributed' extra)")
-    ray.add_argument("--seeds", default=None, metavar="K,K,...", help="train one run per seed as Ray Tune trials")
+    ray = p.add_argument_group("training on Ray (agents.distributed, docs/distributed.md; needs the 'distributed' extra)")
+    ray.add_argument("--seeds", default=None, metavar="K,K,...|N",
+                     help="train one run per seed as Ray Tune trials; with --benchmark / --compare: N episodes "
+                          "per stochastic case (default 10)")
     ray.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
                      help="local (default: an embedded instance), auto or ray://host:port (an existing cluster)")
     ray.add_argument("--sweep", default=None, metavar="FILE", help="YAML search space: ASHA on the validation suite")
     ray.add_argument("--cpus-per-trial", type=int, default=1, help="CPUs (and threads) of each trial (default 1)")
     ray.add_argument("--ray-cpus", type=int, default=None, help="CPUs of the --ray local instance (default: all)")
     ray.add_argument("--suite-episodes", type=int, default=None,
-                     help="episodes per stochastic case of the validation / test suites (default 10)")
+                     help="episodes per stochastic case of the suites (default 10; the report after a single "
+                          "training run: project.yaml test.seeds, 3)")
     ray.add_argument("--suite-cases", nargs="+", default=None, metavar="GLOB",
                      help="only the suite cases matching these globs, e.g. '*/thesis_*/nominal'")
     ray.add_argument("--max-failures", type=int, default=2, help="restarts of a trial whose worker dies (default 2)")
     return p
+
+
+def _episodes_per_case(args: argparse.Namespace) -> int | None:
+    """``--seeds N`` (with --benchmark / --compare) or ``--suite-episodes N``."""
+    if args.seeds is None:
+        return args.suite_episodes
+    try:
+        n = int(args.seeds)
+    except ValueError:
+        raise ConfigError(f"with --benchmark / --compare, --seeds is the number of episodes per stochastic case "
+                          f"(an integer >= 1), got {args.seeds!r}") from None
+    if n < 1:
+        raise ConfigError(f"--seeds must be >= 1, got {n}")
+    return n
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
@@ -82,20 +107,45 @@ def run_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def run_benchmark(args: argparse.Namespace) -> int:
+    """``--benchmark POLICY ...``: :func:`agents.benchmark.main` with the suite options."""
+    from . import benchmark
+
+    argv = ["--benchmark", *args.benchmark, "--suite", args.suite]
+    n = _episodes_per_case(args)
+    if n is not None:
+        argv += ["--seeds", str(n)]
+    if args.suite_cases:
+        argv += ["--cases", *args.suite_cases]
+    if args.out:
+        argv += ["--out", args.out]
+    if args.workers is not None:
+        argv += ["--workers", str(args.workers)]
+    if args.no_progress_bar:
+        argv.append("--no-progress")
+    return benchmark.main(argv, prog=f"{PROG}")
+
+
 def run_compare(args: argparse.Namespace) -> int:
-    """``--compare``: baselines, shipped agents and ``--agent`` paths on every direction x trajectory."""
-    variant = comparison_variant(parse_kwargs(args.env_kwargs))
-    out = Path(args.out) if args.out else default_out_dir()
-    extra = [extra_agent(spec) for spec in args.agent or []]
+    """``--compare``: the suite report of the baselines, shipped agents and ``--agent`` paths."""
+    from .compare import check_rows, compare, default_out_dir, plot_thesis_traces
+
+    if args.env_kwargs:
+        raise ConfigError("--compare runs the suite's own conditions; --env-kwargs does not apply "
+                          "(use --evaluate for one variant)")
     check_rows(args.directions, args.trajectories)
-    compare(variant, args.episodes, args.eval_seed, out, plot_dir=Path(args.plot_dir) if args.plot_dir else out,
-            extra_agents=extra, directions=args.directions, trajectories=tuple(args.trajectories),
-            plot_prefix=args.plot_prefix, use_shipped=not args.no_shipped)
+    out = Path(args.out) if args.out else default_out_dir()
+    compare(out, suite=args.suite, seeds=_episodes_per_case(args), directions=args.directions,
+            case_globs=args.suite_cases, extra_agents=args.agent or [], use_shipped=not args.no_shipped,
+            workers=args.workers, progress=not args.no_progress_bar)
+    if args.plot_dir:
+        plot_thesis_traces(Path(args.plot_dir), args.plot_prefix, args.directions, args.trajectories,
+                           args.agent or [], not args.no_shipped, args.eval_seed)
     return 0
 
 
 def run_training(args: argparse.Namespace) -> int:
-    """The default: train on ``--env``, evaluate, compare (``agents.training.run_job``)."""
+    """The default: train on ``--env``, evaluate, report on the test subset (``agents.training.run_job``)."""
     env_id = args.env or DEFAULT_ENV
     direction_of(env_id)
     # torch and stable-baselines3 load here, so that --help, --evaluate BASELINE and bad ids stay quick
@@ -105,8 +155,9 @@ def run_training(args: argparse.Namespace) -> int:
                             residual=args.residual, residual_scale=args.residual_scale, n_timesteps=args.timesteps,
                             n_envs=args.n_envs, eval_freq=args.eval_freq, checkpoint_freq=args.checkpoint_freq)
     run_job(config, Path(args.out) if args.out else None, episodes=args.episodes, eval_seed=args.eval_seed,
-            compare_after=not args.no_compare, own_direction_only=args.compare_own_direction,
-            progress_bar=not args.no_progress_bar, threads=args.threads)
+            compare_after=not args.no_compare, progress_bar=not args.no_progress_bar, threads=args.threads,
+            tensorboard=args.tensorboard, test_seeds=args.suite_episodes, test_cases=args.suite_cases,
+            workers=args.workers)
     return 0
 
 
@@ -116,12 +167,16 @@ def main(argv: list[str] | None = None, prog: str = PROG) -> int:
     try:
         if args.episodes < 1:
             raise ConfigError("--episodes must be >= 1")
-        if args.evaluate is not None and args.compare:
-            raise ConfigError("--evaluate and --compare are exclusive")
-        if (args.seeds or args.sweep or args.ray) and (args.evaluate is not None or args.compare):
-            raise ConfigError("--seeds, --sweep and --ray go with training, not with --evaluate or --compare")
+        modes = [name for name, on in (("--evaluate", args.evaluate is not None), ("--benchmark", args.benchmark),
+                                       ("--compare", args.compare)) if on]
+        if len(modes) > 1:
+            raise ConfigError(f"{' and '.join(modes)} are exclusive")
+        if (args.sweep or args.ray or (args.seeds and not (args.benchmark or args.compare))) and modes:
+            raise ConfigError(f"--seeds K,K,..., --sweep and --ray go with training, not with {modes[0]}")
         if args.evaluate is not None:
             return run_evaluate(args)
+        if args.benchmark:
+            return run_benchmark(args)
         if args.compare:
             return run_compare(args)
         if args.seeds or args.sweep or args.ray:

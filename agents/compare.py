@@ -1,30 +1,25 @@
-"""The comparison table: thesis baselines and agents on every direction x trajectory (``train.py --compare``).
+"""``train.py --compare``: the test-suite report of the thesis baselines and the shipped agents.
 
-Each row is one policy on one variant, evaluated by :func:`svdp_gym.evaluation.evaluate`
-from the same seeds; ``comparison.md`` / ``comparison.json`` hold the table, one trace plot
-per direction and trajectory shows the first episode of every policy.
+The report is :func:`agents.benchmark.run` on the suite (default: the test suite, all cases,
+10 seeds per stochastic case) with the baselines, the shipped agents (``agents/trained/``)
+and any ``--agent`` paths: ``benchmark.json``, ``benchmark.md`` and ``benchmark.png``.
+With ``--plot-dir`` it also draws the first episode of every policy on the nominal thesis
+trajectories, one plot per direction and trajectory (the traces of docs/agents_*.png).
 """
 from __future__ import annotations
 
-import json
-import math
 import time
 from datetime import datetime
 from pathlib import Path
 from typing import Any, Sequence
 
-import baselines
-from svdp_gym.evaluation import evaluate, format_table, plot_traces
+from svdp_gym.evaluation import evaluate, plot_traces
 from svdp_gym.trajectories import KINDS
 
-from .config import DEFAULT_ENV, ENV_ID_OF, ConfigError, build_env_kwargs, check_env, evaluation_kwargs
-from .evaluation import METRICS, TABLE_FLOATFMT
-from .store import load_agent, plain, read_metadata, shipped_agents, write_json
+from .config import ENV_ID_OF, ConfigError
+from .store import read_metadata, shipped_agents
 
-COMPARISON_OWN_KWARGS = ("trajectory", "start")
-"""Kwargs the comparison sets itself per row (the rest of the env kwargs form the variant)."""
-SPREAD_COLUMNS = ("rms_velocity_error_mm_s", "max_limit_excess_bar", "time_above_limit_s")
-"""Metrics whose spread gets a column when there is more than one episode."""
+BASELINES = ("conservative", "high_performance", "blended")
 
 
 def default_out_dir() -> Path:
@@ -32,15 +27,8 @@ def default_out_dir() -> Path:
     return Path("runs") / f"compare_{datetime.now().strftime('%Y%m%d-%H%M%S')}"
 
 
-def comparison_variant(env_kwargs: dict[str, Any]) -> dict[str, Any]:
-    """The env kwargs every row shares: without the training-only ones and those set per row; checked."""
-    variant = {k: v for k, v in evaluation_kwargs(env_kwargs).items() if k not in COMPARISON_OWN_KWARGS}
-    check_env(DEFAULT_ENV, build_env_kwargs(variant))
-    return variant
-
-
 def extra_agent(path: str | Path) -> tuple[Path, str]:
-    """(path, label) of a saved agent to add to the table; ConfigError if it has no metadata."""
+    """(path, label) of a saved agent to add to the report; ConfigError if it has no metadata."""
     try:
         meta = read_metadata(path)
     except Exception as exc:  # a missing or unreadable json: one line, no traceback
@@ -49,7 +37,7 @@ def extra_agent(path: str | Path) -> tuple[Path, str]:
 
 
 def check_rows(directions: Sequence[str], trajectories: Sequence[str]) -> None:
-    """ConfigError on a direction or trajectory name the table does not know."""
+    """ConfigError on a direction or trajectory name the report does not know."""
     for t in trajectories:
         if t not in KINDS:
             raise ConfigError(f"unknown trajectory {t!r} ({', '.join(KINDS)})")
@@ -58,61 +46,48 @@ def check_rows(directions: Sequence[str], trajectories: Sequence[str]) -> None:
             raise ConfigError(f"unknown direction {d!r} ({', '.join(ENV_ID_OF)})")
 
 
-def baseline_policies(direction: str) -> list[tuple[Any, str]]:
-    """The baselines of a row group: conservative, high performance and, on "full", the blend."""
-    names = ["conservative", "high_performance"] + (["blended"] if direction == "full" else [])
-    return [(baselines.make(name, direction), name) for name in names]
+def comparison_specs(extra_agents: Sequence[str | Path] = (), use_shipped: bool = True) -> list[str]:
+    """The baselines, then the shipped agents' and ``extra_agents``' zip paths."""
+    agents = [str(p) for p in (shipped_agents() if use_shipped else [])]
+    agents += [str(extra_agent(p)[0]) for p in extra_agents]
+    return [*BASELINES, *agents]
 
 
-def compare(variant: dict[str, Any], episodes: int, seed: int, out: Path, plot_dir: Path | None = None,
-            extra_agents: list[tuple[Path, str]] | None = None, directions: Sequence[str] | None = None,
-            trajectories: Sequence[str] = KINDS, plot_prefix: str = "comparison",
-            use_shipped: bool = True) -> list[dict[str, Any]]:
-    """Baselines, shipped agents and ``extra_agents`` on every direction x trajectory; prints
-    and writes ``comparison.md`` / ``comparison.json`` and one trace plot per row group."""
-    agents = []
-    for path in (shipped_agents() if use_shipped else []):
-        policy, meta = load_agent(path)
-        agents.append((policy, meta, f"{meta.get('label', path.stem)}"))
-    for path, label in extra_agents or []:
-        policy, meta = load_agent(path, name=label)
-        agents.append((policy, meta, label))
-    kwargs_variant = build_env_kwargs(variant)
-    rows: list[dict[str, Any]] = []
+def compare(out: Path, *, suite: str = "test", seeds: int | None = None, directions: Sequence[str] | None = None,
+            case_globs: Sequence[str] | None = None, extra_agents: Sequence[str | Path] = (),
+            use_shipped: bool = True, workers: int | None = None, progress: bool = True) -> dict:
+    """The suite report of the baselines and agents (cases of ``directions`` and ``case_globs``)."""
+    from .benchmark import check_specs, run
+
+    try:
+        specs = check_specs(comparison_specs(extra_agents, use_shipped))
+        return run(specs, Path(out), suite, seeds, case_globs, workers, progress, directions=directions)
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+
+
+def plot_thesis_traces(plot_dir: Path, prefix: str = "comparison", directions: Sequence[str] | None = None,
+                       trajectories: Sequence[str] = KINDS, extra_agents: Sequence[str | Path] = (),
+                       use_shipped: bool = True, seed: int = 0) -> list[Path]:
+    """``<prefix>_<direction>_<trajectory>.png``: the first episode of every baseline and agent of the
+    direction on the nominal thesis trajectory (one episode: the nominal env is deterministic)."""
+    from .benchmark import resolve_policy
+
+    specs = comparison_specs(extra_agents, use_shipped)
+    paths = []
     t0 = time.time()
     for direction in directions or list(ENV_ID_OF):
         env_id = ENV_ID_OF[direction]
+        policies: list[tuple[Any, str]] = []
+        for spec in specs:
+            policy = resolve_policy(spec, direction)
+            if policy is not None:
+                policies.append((policy, spec if spec in BASELINES else read_metadata(spec).get("label", spec)))
         for trajectory in trajectories:
-            policies = baseline_policies(direction)
-            policies += [(p, label) for p, meta, label in agents if meta.get("direction") == direction]
-            traces = {}
-            for policy, label in policies:
-                kwargs = {**kwargs_variant, "trajectory": trajectory}
-                result = evaluate(policy, env_id, kwargs, episodes, seed=seed, record_first=plot_dir is not None)
-                m, s = result.mean(), result.std()
-                row = {"direction": direction, "trajectory": trajectory, "policy": label}
-                for key, _ in METRICS:
-                    row[key] = m.get(key, math.nan)
-                    row[f"{key}_std"] = s.get(key, math.nan)
-                row["terminated"] = m.get("terminated", math.nan)
-                rows.append(row)
-                if result.episodes[0].trace is not None:
-                    traces[label] = result.episodes[0].trace
-            if plot_dir is not None and traces:
-                plot_traces(traces, Path(plot_dir) / f"{plot_prefix}_{direction}_{trajectory}.png",
-                            f"{env_id} {trajectory} {json.dumps(plain(variant)) if variant else ''} (seed {seed})")
-    cols = [("direction", "direction"), ("trajectory", "traj"), ("policy", "policy")]
-    for key, header in METRICS:
-        cols.append((key, header))
-        if episodes > 1 and key in SPREAD_COLUMNS:
-            cols.append((f"{key}_std", "+-"))
-    cols.append(("terminated", "term."))
-    table = format_table(rows, cols, floatfmt=TABLE_FLOATFMT)
-    header = (f"Comparison on {json.dumps(plain(variant)) if variant else 'the nominal env'}: {episodes} episode(s) "
-              f"per row, seeds {seed}..{seed + episodes - 1}; mean over episodes"
-              + (", +- = population std" if episodes > 1 else "") + f" ({time.time() - t0:.0f} s)")
-    print("\n" + header + "\n\n" + table + "\n", flush=True)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "comparison.md").write_text(header + "\n\n" + table + "\n")
-    write_json(out / "comparison.json", {"variant": variant, "episodes": episodes, "seed": seed, "rows": rows})
-    return rows
+            traces = {label: evaluate(policy, env_id, {"trajectory": trajectory}, 1, seed=seed,
+                                      record_first=True).episodes[0].trace for policy, label in policies}
+            path = Path(plot_dir) / f"{prefix}_{direction}_{trajectory}.png"
+            plot_traces(traces, path, f"{env_id} {trajectory} (nominal)")
+            paths.append(path)
+    print(f"wrote {len(paths)} trace plots into {plot_dir} ({time.time() - t0:.0f} s)", flush=True)
+    return paths

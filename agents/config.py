@@ -3,28 +3,43 @@
 Every check here raises :class:`ConfigError` with a message that names the bad value, so the
 command line (``agents.cli``) can report it in one line.
 
-Hyperparameters (``agents/hyperparams/<algo>.yaml``)
-----------------------------------------------------
+Hyperparameters (``agents/hyperparams/<algo>.yaml``, rl-baselines3-zoo's own schema)
+------------------------------------------------------------------------------------
 
-Each YAML file holds a ``default`` entry and optional per-env-id entries (rl-baselines3-zoo
-style). An id entry is merged over ``default`` (mappings such as ``env_kwargs`` or
-``policy_kwargs`` are merged key by key). Keys understood by the training script, all others
-go to the SB3 algorithm's constructor:
+Each file maps an env id to a complete entry (``default`` is used for an id without one, as
+the zoo does; entries share their common part through YAML anchors, ``<<: *common``), so
+``python -m rl_zoo3.train --algo sac --env svdp_gym/SvDP-Positive-v0 --conf-file
+agents/hyperparams/sac.yaml --gym-packages svdp_gym`` trains from the same file. Keys, as
+the zoo reads them:
 
 - ``n_timesteps``: training budget in agent steps (``--timesteps`` overrides).
+- ``policy``: ``MlpPolicy``; ``policy_kwargs``: a Python expression string,
+  ``"dict(net_arch=[64, 64])"`` (evaluated with ``dict``, ``nn`` = ``torch.nn``, ``th`` = torch).
 - ``n_envs``: parallel envs (``DummyVecEnv``; ``--n-envs`` overrides).
-- ``env_kwargs``: keyword arguments of ``gym.make`` (``--env-kwargs`` entries override).
-  ``reward`` / ``sensor_noise`` / ``randomize`` / ``params`` may be mappings: they become
-  ``RewardConfig`` / ``SensorConfig`` / ``RandomizationRanges`` / ``SvdpParameters``.
-- ``residual``: a baseline name (``baselines.available()``) or null; ``residual_scale``:
-  one number or one per action dimension (see ``agents.residual``).
-- ``action_noise``: ``{type: normal|ornstein_uhlenbeck, sigma: s}`` (off-policy algorithms).
-- ``eval_freq`` / ``eval_episodes``: periodic evaluation (agent steps, summed over envs).
-- ``checkpoint_freq``: CheckpointCallback period (agent steps, summed over envs).
+- ``env_kwargs``: keyword arguments of ``gym.make`` (``--env-kwargs`` entries override);
+  ``reward`` / ``sensor_noise`` / ``randomize`` / ``params`` may be plain mappings (the env
+  takes them).
+- ``env_wrapper``: a class path or a list of them, each optionally ``{path: {kwargs}}``,
+  applied in order around the env. Residual RL is the entry
+  ``agents.residual.ResidualWrapper: {baseline: conservative, residual_scale: [1.0, 0.0],
+  action_repeat: 5}`` (the wrapper repeats itself, so such an entry's ``env_kwargs`` hold no
+  ``action_repeat``); ``--residual`` / ``--residual-scale`` override it.
+- ``noise_type`` (``normal`` / ``ornstein-uhlenbeck``) and ``noise_std``: action noise of
+  the off-policy algorithms.
+- ``callback``: class paths (or ``{path: {kwargs}}``) of extra SB3 callbacks.
+- ``normalize`` and ``frame_stack``: accepted as ``false`` / null only (a saved agent is
+  replayed on the raw 1 ms env by :class:`agents.AgentPolicy`, which has neither).
+- everything else goes to the SB3 algorithm's constructor (``learning_rate`` may be
+  ``lin_<value>``, a linear schedule, as in the zoo).
+
+train.py's own settings, which have no zoo key, live in ``agents/hyperparams/project.yaml``
+(the zoo never reads it): the periodic evaluation (its frequency and the validation-suite
+sample), the checkpoint frequency and the main job's test-suite report; see that file.
 """
 from __future__ import annotations
 
 import copy
+import importlib
 from pathlib import Path
 from typing import Any
 
@@ -33,16 +48,23 @@ import yaml
 from svdp_gym.constants import ENV_IDS
 
 HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
+PROJECT_FILE = "project.yaml"
+"""train.py's settings without a zoo key, in :data:`HYPERPARAMS_DIR`."""
 ALGOS = ("sac", "td3", "ppo")
-SCRIPT_KEYS = ("n_timesteps", "n_envs", "env_kwargs", "residual", "residual_scale", "action_noise",
-               "eval_freq", "eval_episodes", "checkpoint_freq")
+ZOO_KEYS = ("n_timesteps", "policy", "n_envs", "normalize", "env_wrapper", "policy_kwargs", "callback",
+            "frame_stack", "env_kwargs", "noise_type", "noise_std")
+"""The rl-baselines3-zoo keys train.py reads itself; all other keys go to the SB3 constructor."""
+UNSUPPORTED_ZOO_KEYS = ("vec_env_wrapper", "monitor_kwargs", "replay_buffer_class")
+RESIDUAL_WRAPPER = "agents.residual.ResidualWrapper"
 ENV_ID_OF = {direction: env_id for env_id, direction in ENV_IDS.items()}
 """Motion direction -> registered env id (the inverse of ``svdp_gym.constants.ENV_IDS``)."""
-DEFAULT_ALGO = "td3"
+DEFAULT_ALGO = "sac"
 DEFAULT_ENV = ENV_ID_OF["positive"]
-TRAINING_ONLY_KWARGS = ("reward", "action_repeat")
-"""Env kwargs that shape training only: evaluation always runs the env at 1 ms with the
-default reward (the agent's action repeat is replayed by :class:`agents.AgentPolicy`)."""
+TRAINING_ONLY_KWARGS = ("reward", "action_repeat", "trajectory")
+"""Env kwargs that shape training only: evaluation runs the env at 1 ms with the default
+reward (the agent's action repeat is replayed by :class:`agents.AgentPolicy`) and on the
+evaluation's own trajectories (a run on ``trajectory: random`` draws its training references)."""
+PROJECT_KEYS = ("n_evaluations", "eval_freq", "checkpoint_freq", "validation", "test")
 
 
 class ConfigError(ValueError):
@@ -68,17 +90,97 @@ def _merge(base: dict, over: dict) -> dict:
     return out
 
 
+def _read_yaml(path: Path) -> dict:
+    try:
+        with open(path) as f:
+            table = yaml.safe_load(f) or {}
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path} is not valid YAML: {exc}") from None
+    if not isinstance(table, dict):
+        raise ConfigError(f"{path} must map env ids to entries")
+    return table
+
+
 def load_hyperparams(algo: str, env_id: str, directory: Path | None = None) -> dict[str, Any]:
-    """The ``default`` entry of ``<algo>.yaml`` merged with the entry of ``env_id`` (if any)."""
-    path = Path(directory or HYPERPARAMS_DIR) / f"{algo}.yaml"
+    """The entry of ``env_id`` in ``<algo>.yaml`` (else its ``default`` entry), as the zoo reads it."""
+    directory = Path(directory or HYPERPARAMS_DIR)
+    path = directory / f"{algo}.yaml"
     if not path.is_file():
-        available = sorted(p.stem for p in Path(directory or HYPERPARAMS_DIR).glob("*.yaml"))
+        available = sorted(p.stem for p in directory.glob("*.yaml") if p.name != PROJECT_FILE)
         raise ConfigError(f"no hyperparameters for algorithm {algo!r} ({path} missing); available: {', '.join(available)}")
-    with open(path) as f:
-        table = yaml.safe_load(f) or {}
-    if "default" not in table:
-        raise ConfigError(f"{path} has no 'default' entry")
-    return _merge(table["default"], table.get(env_id) or {})
+    table = _read_yaml(path)
+    entry = table.get(env_id, table.get("default"))
+    if not isinstance(entry, dict):
+        raise ConfigError(f"{path} has no entry for {env_id} and no 'default' entry")
+    bad = sorted(set(entry) & set(UNSUPPORTED_ZOO_KEYS))
+    if bad:
+        raise ConfigError(f"{path} [{env_id}]: train.py does not support {', '.join(bad)}")
+    for key in ("normalize", "frame_stack"):
+        if entry.get(key) not in (None, False):
+            raise ConfigError(f"{path} [{env_id}]: {key} must be false or null (AgentPolicy replays the raw env)")
+    return copy.deepcopy(entry)
+
+
+def load_project_settings(env_id: str, directory: Path | None = None) -> dict[str, Any]:
+    """``project.yaml``: its ``default`` entry merged with the entry of ``env_id`` (key by key)."""
+    path = Path(directory or HYPERPARAMS_DIR) / PROJECT_FILE
+    if not path.is_file():
+        raise ConfigError(f"{path} is missing (train.py's evaluation settings)")
+    table = _read_yaml(path)
+    settings = _merge(table.get("default") or {}, table.get(env_id) or {})
+    unknown = sorted(set(settings) - set(PROJECT_KEYS))
+    if unknown:
+        raise ConfigError(f"{path}: unknown keys {unknown}; accepted: {', '.join(PROJECT_KEYS)}")
+    return settings
+
+
+def import_object(path: str, what: str = "class") -> Any:
+    """``"package.module.Name"`` -> the object (ConfigError if it cannot be imported)."""
+    if not isinstance(path, str) or "." not in path:
+        raise ConfigError(f"{what} {path!r} must be a dotted path 'package.module.Name'")
+    module, name = path.rsplit(".", 1)
+    try:
+        return getattr(importlib.import_module(module), name)
+    except (ImportError, AttributeError) as exc:
+        raise ConfigError(f"cannot import {what} {path!r}: {exc}") from None
+
+
+def class_entries(value: Any, key: str) -> list[tuple[str, dict[str, Any]]]:
+    """A zoo ``env_wrapper`` / ``callback`` value -> [(class path, kwargs)], in order."""
+    if value is None:
+        return []
+    items = value if isinstance(value, list) else [value]
+    out = []
+    for item in items:
+        if isinstance(item, str):
+            out.append((item, {}))
+        elif isinstance(item, dict) and len(item) == 1:
+            (path, kwargs), = item.items()
+            if kwargs is not None and not isinstance(kwargs, dict):
+                raise ConfigError(f"{key}: the kwargs of {path} must be a mapping, got {kwargs!r}")
+            out.append((path, dict(kwargs or {})))
+        else:
+            raise ConfigError(f"{key}: each entry is a class path or {{path: {{kwargs}}}}, got {item!r}")
+    return out
+
+
+def eval_policy_kwargs(value: Any) -> dict[str, Any]:
+    """The zoo's ``policy_kwargs`` string (``"dict(net_arch=[64, 64])"``) -> dict."""
+    if value is None:
+        return {}
+    if isinstance(value, dict):
+        return dict(value)
+    if not isinstance(value, str):
+        raise ConfigError(f"policy_kwargs must be a string such as 'dict(net_arch=[64, 64])', got {value!r}")
+    import torch
+
+    try:
+        result = eval(value, {"__builtins__": {}}, {"dict": dict, "nn": torch.nn, "th": torch})  # the zoo's convention
+    except Exception as exc:  # a syntax or name error in the YAML string
+        raise ConfigError(f"cannot evaluate policy_kwargs {value!r}: {exc}") from None
+    if not isinstance(result, dict):
+        raise ConfigError(f"policy_kwargs {value!r} must evaluate to a dict")
+    return result
 
 
 def parse_kwargs(items: list[str] | None) -> dict[str, Any]:
@@ -100,7 +202,7 @@ def parse_kwargs(items: list[str] | None) -> dict[str, Any]:
 
 
 def build_env_kwargs(kwargs: dict[str, Any]) -> dict[str, Any]:
-    """Plain (YAML / JSON) env kwargs -> the objects ``SvdpEnv`` takes."""
+    """Plain (YAML / JSON) env kwargs -> the objects ``SvdpEnv`` takes (checked here, for a clear error)."""
     from svdp_gym.parameters import RandomizationRanges, SvdpParameters
     from svdp_gym.reward import RewardConfig
     from svdp_gym.sensors import SensorConfig
@@ -123,8 +225,13 @@ def env_name(env_id: str) -> str:
 
 
 def evaluation_kwargs(env_kwargs: dict[str, Any]) -> dict[str, Any]:
-    """``env_kwargs`` without the training-only entries (:data:`TRAINING_ONLY_KWARGS`)."""
-    return {k: v for k, v in env_kwargs.items() if k not in TRAINING_ONLY_KWARGS}
+    """``env_kwargs`` without the training-only entries (:data:`TRAINING_ONLY_KWARGS`), except
+    a fixed trajectory (``quintic``, ``ramp``, ...), which is the run's own variant."""
+    out = {k: v for k, v in env_kwargs.items() if k not in TRAINING_ONLY_KWARGS}
+    trajectory = env_kwargs.get("trajectory")
+    if trajectory is not None and trajectory != "random":
+        out["trajectory"] = trajectory
+    return out
 
 
 def direction_of(env_id: str) -> str:

@@ -24,6 +24,15 @@ action) and, on termination, ``-ceil(remaining periods / action_repeat)`` as the
 env (the agent is queried every ``action_repeat``-th call and its action held), so a trained
 agent, residual or not, is evaluated by the same :func:`svdp_gym.evaluation.evaluate` as the
 baselines, on the same env configuration and with 1 ms traces.
+
+Observed entries
+----------------
+:class:`ObservationSubset` (outside the residual wrapper) shows the agent only some entries
+of the observation, by name (``svdp_gym.observation.NAMES``); the baseline underneath still
+reads all of them. With the reference entries only (position, velocity, acceleration and
+the velocity previews) the agent is a learned feed-forward: it cannot react to the sensor
+noise, while the baseline's feedback handles the plant. :class:`AgentPolicy` selects the
+same entries before it queries the model.
 """
 from __future__ import annotations
 
@@ -131,20 +140,53 @@ class ResidualWrapper(gym.Wrapper):
         return obs, dense / periods + penalty, terminated, truncated, info
 
 
+def observation_indices(keys: Sequence[str] | None) -> np.ndarray | None:
+    """Indices of the named observation entries (None: all of them); ValueError on an unknown name."""
+    from svdp_gym.observation import INDEX
+
+    if keys is None:
+        return None
+    if isinstance(keys, str) or not keys:
+        raise ValueError(f"observation keys must be a non-empty list of names, got {keys!r}")
+    unknown = [k for k in keys if k not in INDEX]
+    if unknown:
+        raise ValueError(f"unknown observation entries {unknown}; accepted: {', '.join(INDEX)}")
+    if len(set(keys)) != len(keys):
+        raise ValueError(f"observation keys must be distinct, got {list(keys)}")
+    return np.array([INDEX[k] for k in keys], dtype=np.intp)
+
+
+class ObservationSubset(gym.ObservationWrapper):
+    """The agent sees only the observation entries named in ``keys``, in that order."""
+
+    def __init__(self, env: gym.Env, keys: Sequence[str]) -> None:
+        super().__init__(env)
+        self.keys = list(keys)
+        self.indices = observation_indices(self.keys)
+        space = env.observation_space
+        self.observation_space = gym.spaces.Box(space.low[self.indices], space.high[self.indices], dtype=space.dtype)
+
+    def observation(self, observation):
+        return np.asarray(observation)[self.indices]
+
+
 class AgentPolicy:
     """A trained agent (SB3 model, optionally residual) behind the SB3 ``predict`` interface,
     for an env with ``action_repeat=1``.
 
     Every ``action_repeat``-th call (counted from each ``episode_start``) asks the model for a
-    deterministic action and holds it; with a residual baseline the baseline runs every call
+    deterministic action (on the ``observation_keys`` entries, as :class:`ObservationSubset`
+    showed them; None: all) and holds it; with a residual baseline the baseline runs every call
     and the held residual is added as in :class:`ResidualWrapper`. Single observations only
     (what :func:`svdp_gym.evaluation.rollout` passes).
     """
 
     def __init__(self, model: Any, action_repeat: int = 1, residual: str | None = None,
                  residual_scale: float | Sequence[float] = 0.0, direction: str | None = None,
-                 name: str = "agent") -> None:
+                 name: str = "agent", observation_keys: Sequence[str] | None = None) -> None:
         self.model = model
+        self.observation_keys = list(observation_keys) if observation_keys is not None else None
+        self._indices = observation_indices(self.observation_keys)
         self.action_repeat = int(action_repeat)
         self.residual = residual
         self.residual_scale = residual_scale_vector(residual_scale)
@@ -178,7 +220,8 @@ class AgentPolicy:
         if start:
             self._count = 0
         if self._count % self.action_repeat == 0 or self._held is None:
-            action, _ = self.model.predict(obs, deterministic=deterministic)
+            seen = obs if self._indices is None else obs[self._indices]
+            action, _ = self.model.predict(seen, deterministic=deterministic)
             self._held = np.asarray(action, dtype=np.float32).reshape(2)
         self._count += 1
         if self.baseline is None:

@@ -1,7 +1,7 @@
 """Saved agents: ``<name>.zip`` (``model.save``) with ``<name>.json`` beside it.
 
 The json holds what rebuilds the policy (algo, env id, env kwargs, action repeat, residual
-baseline and scale) and, for shipped agents, their evaluation figures.
+baseline and scale, the observed entries) and, for shipped agents, their evaluation figures.
 """
 from __future__ import annotations
 
@@ -87,7 +87,7 @@ def load_agent(path: str | Path, name: str | None = None) -> tuple[AgentPolicy, 
     direction = data.get("direction") or ENV_IDS.get(data["env_id"], "full")
     policy = AgentPolicy(model, action_repeat=int(data.get("action_repeat", 1)), residual=data.get("residual"),
                          residual_scale=data.get("residual_scale", 0.0), direction=direction,
-                         name=name or data.get("label") or z.stem)
+                         name=name or data.get("label") or z.stem, observation_keys=data.get("observation_keys"))
     return policy, data
 
 

@@ -41,12 +41,46 @@ class _Linear:
 
 
 @pytest.mark.parametrize("algo", ALGOS)
-def test_hyperparams_have_default_and_ids(algo):
-    for env_id in (POS, NEG, "svdp_gym/SvDP-Full-v0"):
+def test_hyperparams_are_zoo_entries(algo):
+    """Every id has a complete entry in rl-baselines3-zoo's schema: only zoo keys and the
+    algorithm's constructor arguments, policy_kwargs as a string, env kwargs the env takes and
+    wrappers that build on it."""
+    import inspect
+
+    from agents.config import ZOO_KEYS, algo_class, eval_policy_kwargs
+    from agents.training import wrap
+
+    accepted = set(ZOO_KEYS) | set(inspect.signature(algo_class(algo).__init__).parameters) - {"self", "env"}
+    for env_id in (POS, NEG, "svdp_gym/SvDP-Full-v0", "default"):
         hp = load_hyperparams(algo, env_id)
-        assert hp["n_timesteps"] > 0 and "env_kwargs" in hp
-        build_env_kwargs(hp["env_kwargs"])  # the YAML kwargs are valid env kwargs
-        gym.make(env_id, **build_env_kwargs(hp["env_kwargs"])).close()
+        assert set(hp) <= accepted, set(hp) - accepted
+        assert hp["n_timesteps"] > 0 and isinstance(hp["policy_kwargs"], str)
+        assert eval_policy_kwargs(hp["policy_kwargs"])["net_arch"]
+        assert hp["env_kwargs"]["trajectory"] == "random" and hp["env_kwargs"]["randomize"] is True
+        assert hp["env_kwargs"]["sensor_noise"] is True
+        if env_id == "default":
+            continue
+        env = wrap(gym.make(env_id, **hp["env_kwargs"]), [next(iter(w.items())) for w in hp["env_wrapper"]])
+        obs, _ = env.reset(seed=0)
+        assert obs.shape == env.observation_space.shape == (7,)  # the reference entries only
+        env.close()
+
+
+def test_project_settings_and_their_errors(tmp_path):
+    from agents.config import load_project_settings
+
+    full = load_project_settings("svdp_gym/SvDP-Full-v0")
+    assert full["validation"]["trajectories"] == ["thesis_quintic", "sinusoid", "multi_segment"]
+    assert full["test"] == load_project_settings(POS)["test"]  # merged key by key with default
+    (tmp_path / "project.yaml").write_text("default: {eval_every: 3}\n")
+    with pytest.raises(ConfigError, match="unknown keys"):
+        load_project_settings(POS, tmp_path)
+    (tmp_path / "sac.yaml").write_text("default: {n_timesteps: 10, normalize: true}\n")
+    with pytest.raises(ConfigError, match="normalize"):
+        load_hyperparams("sac", POS, tmp_path)
+    (tmp_path / "sac.yaml").write_text("default: {n_timesteps: 10, vec_env_wrapper: x.Y}\n")
+    with pytest.raises(ConfigError, match="vec_env_wrapper"):
+        load_hyperparams("sac", POS, tmp_path)
 
 
 def test_parse_kwargs():
@@ -183,43 +217,138 @@ def test_feed_forward_residual_on_conservative(direction, env_id, measured):
     assert rms < conservative / 2.5
 
 
-def test_resolve_config_merges_yaml_and_command_line():
+class _Ramp7:
+    """A stand-in model on the 7 reference entries: servo residual = 1.2 * reference velocity."""
+
+    def predict(self, obs, deterministic=True):
+        assert np.shape(obs) == (7,)
+        return np.array([1.2 * obs[1], 0.3], np.float32), None
+
+
+def test_observation_subset_is_replayed_by_agent_policy():
+    """The agent sees the named entries only, the baseline all of them; AgentPolicy selects the
+    same entries and reproduces the wrapped episode."""
+    from agents.residual import ObservationSubset
+
+    keys = ["reference_position", "reference_velocity", "reference_acceleration",
+            "reference_velocity_preview_10ms", "reference_velocity_preview_25ms",
+            "reference_velocity_preview_50ms", "reference_velocity_preview_100ms"]
+    env = ObservationSubset(ResidualWrapper(gym.make(POS, trajectory="ramp"), "conservative", [1.0, 0.0], 10), keys)
+    model = _Ramp7()
+    obs, _ = env.reset(seed=0)
+    done, info = False, {}
+    while not done:
+        obs, _, term, trunc, info = env.step(model.predict(obs)[0])
+        done = term or trunc
+    policy = AgentPolicy(model, 10, "conservative", [1.0, 0.0], "positive", observation_keys=keys)
+    replayed = evaluate(policy, POS, {"trajectory": "ramp"}).episodes[0].metrics
+    for key, value in replayed.items():
+        assert info["episode_metrics"][key] == pytest.approx(value, rel=1e-9, abs=1e-12), key
+    with pytest.raises(ValueError, match="unknown observation entries"):
+        ObservationSubset(gym.make(POS), ["reference_velocity", "speed"])
+
+
+def test_resolve_config_reads_the_zoo_entry_and_the_command_line():
     from agents.training import resolve_config
 
-    config = resolve_config("td3", NEG, {"trajectory": "ramp"})
-    assert (config.n_timesteps, config.residual, config.residual_scale) == (80_000, "high_performance", [0.1, 0.1])
-    assert config.env_kwargs["trajectory"] == "ramp" and config.env_kwargs["action_repeat"] == 5
-    assert "action_noise" not in config.hyperparams and config.hyperparams["gamma"] == 0.98
-    plain_rl = resolve_config("td3", NEG, residual="none", residual_scale=[0.5], n_timesteps=10)
-    assert (plain_rl.residual, plain_rl.residual_scale, plain_rl.n_timesteps) == (None, 0.0, 10)
-    assert resolve_config("td3", NEG, residual_scale=[0.5]).residual_scale == 0.5
+    config = resolve_config("sac", NEG, {"trajectory": "ramp", "action_repeat": 4})
+    assert (config.residual, config.residual_scale, config.action_repeat) == ("conservative", [1.0, 0.0], 4)
+    assert "action_repeat" not in config.env_kwargs  # the residual wrapper repeats, the env runs at 1 ms
+    assert config.env_kwargs["trajectory"] == "ramp" and config.env_kwargs["randomize"] is True
+    assert config.hyperparams["gamma"] == 0.8 and "env_wrapper" not in config.hyperparams
+    assert config.eval_freq == config.n_timesteps // 4  # project.yaml n_evaluations
+    plain_rl = resolve_config("sac", NEG, residual="none", n_timesteps=10)
+    assert (plain_rl.residual, plain_rl.observation_keys, plain_rl.action_repeat) == (None, None, 10)
+    assert plain_rl.env_kwargs["action_repeat"] == 10 and plain_rl.n_timesteps == 10
+    td3 = resolve_config("td3", NEG, residual="high_performance", residual_scale=[0.5])
+    assert (td3.residual, td3.residual_scale, td3.action_noise) == ("high_performance", 0.5, {"type": "normal", "std": 0.2})
     with pytest.raises(ConfigError, match="residual_scale"):
-        resolve_config("td3", NEG, residual_scale=[-1.0])
+        resolve_config("sac", NEG, residual_scale=[-1.0])
+
+
+@pytest.mark.parametrize("env_kwargs,expected", [
+    ({}, ["positive/thesis_quintic/nominal", "positive/thesis_ramp/nominal", "positive/fast_1.04x/nominal"]),
+    ({"sensor_noise": True}, ["positive/thesis_quintic/sensor_noise", "positive/thesis_ramp/sensor_noise",
+                              "positive/fast_1.04x/both"]),
+    ({"sensor_noise": True, "randomize": True}, ["positive/thesis_quintic/both", "positive/thesis_ramp/both",
+                                                 "positive/fast_1.04x/both"]),
+])
+def test_validation_sample_follows_the_run_conditions(env_kwargs, expected):
+    """The periodic evaluation runs validation-suite cases (validation seeds) of the run's id under
+    its conditions, never test cases."""
+    from agents.training import resolve_config, validation_sample
+    from svdp_gym import benchmark as bm
+
+    config = dataclasses.replace(resolve_config("sac", POS), env_kwargs=env_kwargs)
+    sample = validation_sample(config)
+    assert sample.name == "validation" and [c.name for c in sample.cases] == expected
+    assert all(s in bm.VALIDATION_SEEDS for c in sample.cases for s in c.seeds)
+    with pytest.raises(ConfigError, match="validation.trajectories"):
+        validation_sample(dataclasses.replace(config, validation={"trajectories": ["fast_limit"], "seeds": 1}))
 
 
 @pytest.mark.slow
-def test_periodic_evaluation_keeps_the_best_model_within_the_limit(tmp_path):
-    """Every run appends a row of the env's metrics; best_model.zip only when the pressure limit
-    is kept no worse than the reference (here: any excess allowed, then none)."""
-    from agents.training import PeriodicEvaluation, build_model, make_training_env, resolve_config
-    from stable_baselines3.common.logger import configure
+def test_periodic_evaluation_logs_the_validation_sample_and_keeps_the_best_model(tmp_path):
+    """Each evaluation appends a CSV row, records eval/* in the SB3 logger (here TensorBoard too);
+    best_model.zip only when the pressure limit is kept no worse than the reference."""
+    pytest.importorskip("tensorboard")
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    from agents.training import PeriodicEvaluation, build_model, make_logger, make_training_env, resolve_config
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    config = resolve_config("td3", NEG, {"action_repeat": 10}, n_timesteps=10)
+    config = resolve_config("sac", NEG, {"sensor_noise": False, "randomize": False}, n_timesteps=10)
+    config = dataclasses.replace(config, validation={"trajectories": ["thesis_quintic"], "seeds": 1})
     model = build_model(config, DummyVecEnv([lambda: make_training_env(config, 0)]))
-    model.set_logger(configure(str(tmp_path), ["csv"]))
-    (tmp_path / "strict").mkdir()
-    (tmp_path / "loose").mkdir()
-    strict = PeriodicEvaluation(config, tmp_path / "strict", limit_ref=(-1.0, -1.0))
-    loose = PeriodicEvaluation(config, tmp_path / "loose", limit_ref=(math.inf, math.inf))
-    for callback in (strict, loose):
+    for name, limit in (("strict", (-1.0, -1.0)), ("loose", (math.inf, math.inf))):
+        (tmp_path / name).mkdir()
+        model.set_logger(make_logger(tmp_path / name, tmp_path / "tb", name))
+        callback = PeriodicEvaluation(config, tmp_path / name, limit)
         callback.init_callback(model)
         m = callback.run()
+        model.logger.close()
     rows = list(csv.DictReader(open(tmp_path / "loose" / "evaluations.csv")))
-    assert len(rows) == 1 and float(rows[0]["rms_velocity_error_mm_s"]) == pytest.approx(m["rms_velocity_error_mm_s"])
-    assert m["time_above_limit_s"] > 0  # the negative stroke exceeds 25 bar with the HP set underneath
-    assert (tmp_path / "loose" / "best_model.zip").is_file()
+    assert len(rows) == 1 and float(rows[0]["rms_velocity_error_geomean_mm_s"]) == pytest.approx(
+        m["rms_velocity_error_geomean_mm_s"])
+    # an untrained actor on the conservative set: the ratio is the sample's figure against conservative
+    assert float(rows[0]["rms_velocity_error_mm_s:negative/thesis_quintic/nominal"]) == pytest.approx(
+        m["rms_velocity_error_ratio"] * 5.49, rel=0.02)  # conservative: 5.49 mm/s (docs/agents.md)
+    assert m["time_above_limit_s"] > 0  # the negative stroke exceeds 25 bar with the conservative set underneath
+    assert (tmp_path / "loose" / "best_model.zip").is_file() and rows[0]["best"] == "1"
     assert not (tmp_path / "strict" / "best_model.zip").exists()
+    events = EventAccumulator(str(tmp_path / "tb" / "loose"))
+    events.Reload()
+    assert {"eval/rms_velocity_error_ratio", "eval/rms_velocity_error_geomean_mm_s"} <= set(events.Tags()["scalars"])
+
+
+def _report(values: dict[str, list[float]]) -> dict:
+    from svdp_gym import benchmark as bm
+    from svdp_gym import references as ref
+
+    traj = ref.stroke(0.30, 0.38, 0.1, blend_time_s=0.3, initial_rest_s=0.1, final_dwell_s=0.2)
+    cases = tuple(bm.Case(f"positive/t{i}/both", POS, traj, "both", (2_000_000, 2_000_001)) for i in range(2))
+    suite = bm.Suite("test", "test", cases)
+    named = [(name, name) for name in values]
+    results = {}
+    for p, name in enumerate(values):
+        for c in range(2):
+            for k, s in enumerate(cases[c].seeds):
+                v = values[name][2 * c + k]
+                results[(p, c, s)] = {**{key: 0.0 for key in bm.METRICS}, "rms_velocity_error_mm_s": v}
+    return bm.build_report(suite, named, results, n_resamples=200)
+
+
+def test_verdict_names_ratios_wins_and_copies():
+    from agents.training import verdict
+
+    report = _report({"conservative": [10, 12, 8, 8], "high_performance": [2, 2, 20, 20], "agent": [5, 6, 4, 4]})
+    line, figures = verdict(report, "agent", "2 positive cases")
+    assert figures["vs"]["conservative"]["ratio"]["mean"] == pytest.approx(0.5)
+    assert figures["vs"]["high_performance"]["ratio"]["mean"] == pytest.approx(math.sqrt(2.75 * 0.2))
+    assert figures["vs"]["conservative"]["cases_better"] == 2 and "differ from every baseline" in line
+    assert line.startswith("agent vs conservative 0.50")
+    copy = _report({"conservative": [10, 12, 8, 8], "agent": [10, 12, 8, 8]})
+    assert "IDENTICAL to conservative" in verdict(copy, "agent", "x")[0]
 
 
 def test_command_line_keeps_its_options():
@@ -230,42 +359,100 @@ def test_command_line_keeps_its_options():
         "-h", "--help", "--algo", "--env", "--env-kwargs", "--timesteps", "--seed", "--n-envs", "--residual",
         "--residual-scale", "--eval-freq", "--checkpoint-freq", "--out", "--evaluate", "--compare", "--agent",
         "--no-shipped", "--directions", "--trajectories", "--plot-dir", "--plot-prefix", "--episodes",
-        "--eval-seed", "--no-compare", "--compare-own-direction", "--no-progress-bar", "--threads"}
+        "--eval-seed", "--no-compare", "--no-progress-bar", "--threads", "--benchmark", "--suite", "--seeds",
+        "--workers", "--tensorboard", "--suite-episodes", "--suite-cases"}
     assert parser().parse_args([]).directions == ["positive", "negative", "full"]
+    assert parser().parse_args([]).algo == "sac"
 
 
-def _run(*args, timeout=240):
+def _run(*args, timeout=600):
     return subprocess.run([sys.executable, str(ROOT / "train.py"), *args], cwd=ROOT, capture_output=True,
                           text=True, timeout=timeout)
 
 
 @pytest.mark.slow
-def test_short_training_run_writes_everything_and_evaluates(tmp_path):
-    """A real (short) training run: outputs beside the model, then --evaluate rebuilds the residual policy."""
+def test_short_training_run_writes_everything_and_reports(tmp_path):
+    """A real (short) run of the default configuration: the run files, two validation-sample
+    evaluations in the CSV and TensorBoard, the test report on one case, --evaluate reproducing
+    the final evaluation."""
     out = tmp_path / "run"
-    proc = _run("--algo", "sac", "--env", NEG, "--residual", "high_performance", "--timesteps", "1500", "--seed", "3", "--out", str(out),
-                "--no-compare", "--no-progress-bar", "--checkpoint-freq", "1000", "--eval-freq", "1000",
-                "--env-kwargs", "action_repeat=10")
+    proc = _run("--timesteps", "600", "--seed", "3", "--out", str(out), "--no-progress-bar", "--checkpoint-freq", "300",
+                "--eval-freq", "300", "--tensorboard", str(tmp_path / "tb"),
+                "--suite-cases", "positive/thesis_quintic/nominal")
     assert proc.returncode == 0, proc.stderr[-3000:]
     for name in ("config.yaml", "command.txt", "seed.txt", "progress.csv", "evaluations.csv", "model.zip",
-                 "model.json", "evaluation.json"):
+                 "model.json", "evaluation.json", "benchmark.json", "benchmark.md", "benchmark.png"):
         assert (out / name).is_file(), name
     assert list((out / "checkpoints").glob("model_*_steps.zip"))
     assert (out / "seed.txt").read_text().strip() == "3"
-    assert "--timesteps 1500" in (out / "command.txt").read_text()
+    assert "--timesteps 600" in (out / "command.txt").read_text()
     rows = list(csv.DictReader(open(out / "evaluations.csv")))
-    assert rows and float(rows[-1]["rms_velocity_error_mm_s"]) > 0
+    assert [int(r["timesteps"]) for r in rows] == [300, 600] and float(rows[-1]["rms_velocity_error_ratio"]) > 0
+    assert list((tmp_path / "tb" / "run").glob("events.out.tfevents.*"))
     meta = json.loads((out / "model.json").read_text())
-    assert meta["residual"] == "high_performance" and meta["action_repeat"] == 10 and meta["algo"] == "sac"
+    assert (meta["residual"], meta["action_repeat"], meta["algo"]) == ("conservative", 10, "sac")
+    assert len(meta["observation_keys"]) == 7
     policy, _ = load_agent(out / "model.zip")
     assert policy.baseline is not None and policy.action_repeat == 10
+    report = json.loads((out / "benchmark.json").read_text())
+    assert report["suite"] == "test" and list(report["cases"]) == ["positive/thesis_quintic/nominal"]
+    assert set(report["policies"]) == {"conservative", "high_performance", "agent"}
+    assert report["verdict"]["line"] in proc.stdout and "agent vs conservative" in report["verdict"]["line"]
     # --evaluate needs the path only and reproduces the run's own final evaluation
     proc = _run("--evaluate", str(out / "model.zip"), "--out", str(tmp_path / "ev"))
     assert proc.returncode == 0, proc.stderr[-3000:]
     again = json.loads((tmp_path / "ev" / "evaluation.json").read_text())["mean"]
     first = json.loads((out / "evaluation.json").read_text())["mean"]
-    # same policy, same deterministic env: the same figure
     assert again["rms_velocity_error_mm_s"] == pytest.approx(first["rms_velocity_error_mm_s"], rel=1e-6)
+
+
+@pytest.mark.slow
+def test_benchmark_command_writes_the_suite_report(tmp_path):
+    """--benchmark on one validation case: the high-performance set tracks the thesis quintic
+    at 1.12 mm/s against the conservative set's 15.79 (docs/baselines.md): ratio 0.071, bound +-0.005."""
+    import train
+
+    out = tmp_path / "b"
+    assert train.main(["--benchmark", "high_performance", "--suite", "validation", "--seeds", "1", "--suite-cases",
+                       "positive/thesis_quintic/nominal", "--out", str(out), "--workers", "1",
+                       "--no-progress-bar"]) == 0
+    report = json.loads((out / "benchmark.json").read_text())
+    assert report["suite"] == "validation" and set(report["policies"]) == {"conservative", "high_performance"}
+    ratio = report["policies"]["high_performance"]["aggregate"]["rms_velocity_error_ratio_geomean"]["mean"]
+    assert ratio == pytest.approx(1.12 / 15.79, abs=0.005)
+    assert (out / "benchmark.md").is_file() and (out / "benchmark.png").is_file()
+
+
+@pytest.mark.slow
+def test_compare_is_the_suite_report_of_baselines_and_shipped_agents(tmp_path):
+    import train
+
+    out = tmp_path / "c"
+    assert train.main(["--compare", "--suite-cases", "*/thesis_quintic/nominal", "--directions", "positive",
+                       "--out", str(out), "--workers", "1", "--no-progress-bar"]) == 0
+    report = json.loads((out / "benchmark.json").read_text())
+    positive_agents = {p.stem for p in shipped_agents() if "Positive" in p.stem}
+    assert set(report["policies"]) >= {"conservative", "high_performance", "blended"} | positive_agents
+    assert report["policies"]["blended"]["cases"]["positive/thesis_quintic/nominal"]["metrics"] is None  # n/a
+    assert list(report["cases"]) == ["positive/thesis_quintic/nominal"]
+
+
+@pytest.mark.slow
+def test_rl_zoo_trains_from_the_projects_conf_file(tmp_path):
+    """rl-baselines3-zoo reads agents/hyperparams/sac.yaml as it is (env kwargs, residual and
+    observation wrappers) and trains 600 agent steps."""
+    pytest.importorskip("rl_zoo3")
+    proc = subprocess.run([sys.executable, "-m", "rl_zoo3.train", "--algo", "sac", "--env", POS, "--conf-file",
+                           "agents/hyperparams/sac.yaml", "--gym-packages", "svdp_gym", "-n", "600", "--eval-freq",
+                           "-1", "--log-folder", str(tmp_path), "--seed", "0", "--device", "cpu"],
+                          cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    run_dir = tmp_path / "sac" / "svdp_gym-SvDP-Positive-v0_1"
+    assert (run_dir / "svdp_gym-SvDP-Positive-v0.zip").is_file()
+    from stable_baselines3 import SAC
+
+    model = SAC.load(run_dir / "svdp_gym-SvDP-Positive-v0.zip", device="cpu")
+    assert model.observation_space.shape == (7,) and model.num_timesteps == 600
 
 
 @pytest.mark.slow
@@ -303,6 +490,11 @@ def test_evaluate_a_baseline_on_a_variant(capsys):
     (["--residual", "blended", "--timesteps", "10"], "cannot run on this env"),
     (["--evaluate", "does/not/exist.zip"], "no saved agent"),
     (["--evaluate", "conservative", "--env", "foo/Bar-v0"], "unknown env id"),
+    (["--benchmark", "no_such_policy"], "neither a baseline"),
+    (["--benchmark", "conservative", "--seeds", "0,1"], "episodes per stochastic case"),
+    (["--benchmark", "conservative", "--suite-cases", "nowhere/*"], "no test-suite case matches"),
+    (["--benchmark", "conservative", "--compare"], "exclusive"),
+    (["--compare", "--env-kwargs", "sensor_noise=true"], "suite's own conditions"),
 ])
 def test_user_errors_exit_2_with_one_message(argv, needle, capsys, tmp_path):
     import train
@@ -319,15 +511,17 @@ def test_unknown_algo_exits_2():
 
 @pytest.mark.training
 @pytest.mark.slow
-def test_default_job_beats_the_conservative_baseline(tmp_path):
-    """``python train.py`` (the main job) within 15 minutes, beating conservative on its env."""
+def test_default_job_beats_the_conservative_baseline_on_the_test_suite(tmp_path):
+    """``python train.py`` (the main job) within 10 minutes (on the 2-core machine; a loaded
+    machine may need longer), beating the conservative set on its test subset and differing
+    from every baseline."""
     import time
 
     t0 = time.time()
-    proc = _run("--out", str(tmp_path / "main"), timeout=1800)
+    proc = _run("--out", str(tmp_path / "main"), "--no-progress-bar", timeout=1800)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    assert time.time() - t0 < 15 * 60
-    agent = json.loads((tmp_path / "main" / "evaluation.json").read_text())["mean"]
-    cons = evaluate(baselines.make("conservative", "positive"), POS).mean()
-    assert agent["rms_velocity_error_mm_s"] < cons["rms_velocity_error_mm_s"]
-    assert agent["max_limit_excess_bar"] <= cons["max_limit_excess_bar"] + 1e-6
+    assert time.time() - t0 < 10 * 60
+    verdict = json.loads((tmp_path / "main" / "benchmark.json").read_text())["verdict"]
+    assert verdict["vs"]["conservative"]["ratio"]["ci95"][1] < 1.0
+    assert not any(f["identical"] for f in verdict["vs"].values())
+    assert "agent vs conservative" in proc.stdout

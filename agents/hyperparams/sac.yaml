@@ -1,38 +1,57 @@
-# SAC hyperparameters for the SvDP envs (rl-baselines3-zoo style: `default` + per-id overrides).
+# SAC hyperparameters for the SvDP envs, in rl-baselines3-zoo's schema: one complete entry per
+# env id (`default` for any other id), sharing their common part through the `&common` anchor.
+#   python train.py                                                  # reads this file (SAC is the default)
+#   python -m rl_zoo3.train --algo sac --env svdp_gym/SvDP-Positive-v0 \
+#       --conf-file agents/hyperparams/sac.yaml --gym-packages svdp_gym
+# train.py's own settings (periodic evaluation on the validation suite, checkpoints, the test
+# report) are in project.yaml, which the zoo does not read. docs/agents.md explains each choice.
 #
-# Plain RL (no residual): the agent commands the servo and the valve itself from the
-# observation. This is the configuration of the shipped `sac_SvDP-Positive-v0`,
-# `sac_SvDP-Negative-v0` and `sac_SvDP-Full-v0` agents (100k agent steps of 5 ms, about 23
-# minutes each on one core of the 2-core machine, which is why it is not the default job).
-#
-# reward: velocity_error_scale_m_s 0.05 instead of the env's 0.1 m/s (sharper near the
-# optimum, still unsaturated for the errors of an untrained policy); the pressure weight is
-# unchanged. Evaluation always reports the physical metrics on the env's own reward.
-default:
-  n_timesteps: 100000
-  n_envs: 1
-  env_kwargs:
-    action_repeat: 5                       # agent step 5 ms
-    reward:
-      velocity_error_scale_m_s: 0.05
-  residual: null
-  residual_scale: [1.0, 1.0]
+# The default job: residual RL on the conservative set, learning a feed-forward.
+# - env_kwargs: domain randomisation. Every episode draws a new reference (trajectory: random,
+#   svdp_gym.references), new plant parameters (randomize) and noisy position sensing with the
+#   SA2 velocity estimate (sensor_noise), so that the agent learns the distribution, not one
+#   trajectory. reward: velocity_error_scale_m_s 0.03 (env default 0.1 m/s) so that the
+#   conservative set's 8-50 mm/s errors cost 7-100 % of the tracking term instead of 1-25 %.
+# - ResidualWrapper: action = conservative set's action + [1.0, 0.0] * agent action; the
+#   baseline runs every 1 ms, the agent decides every 10 ms (action_repeat). A scale of 1 on the
+#   servo lets the residual reach the full feed-forward (the hand-written one needs 0.9 at the
+#   thesis' 187.5 mm/s); 0 on the valve leaves the pressure loop to the baseline.
+# - ObservationSubset: the agent sees the reference only (position, velocity, acceleration and
+#   the 10-100 ms velocity previews), so it learns a feed-forward that the sensor noise cannot
+#   reach, while the conservative cascade's feedback handles the plant.
+common: &common
+  n_timesteps: 30000
   policy: MlpPolicy
-  learning_rate: 3.0e-4
-  buffer_size: 300000
-  learning_starts: 2000
-  batch_size: 256
-  gamma: 0.95                              # ~100 ms horizon at 5 ms per step
+  n_envs: 1
+  normalize: false
+  frame_stack: null
+  callback: null
+  env_kwargs:
+    trajectory: random
+    randomize: true
+    sensor_noise: true
+    reward:
+      velocity_error_scale_m_s: 0.03
+  env_wrapper:
+    - agents.residual.ResidualWrapper:
+        baseline: conservative
+        residual_scale: [1.0, 0.0]
+        action_repeat: 10
+    - agents.residual.ObservationSubset:
+        keys: [reference_position, reference_velocity, reference_acceleration, reference_velocity_preview_10ms,
+               reference_velocity_preview_25ms, reference_velocity_preview_50ms, reference_velocity_preview_100ms]
+  policy_kwargs: "dict(net_arch=[64, 64])"
+  learning_rate: 0.001
+  buffer_size: 100000
+  learning_starts: 500
+  batch_size: 128
+  gamma: 0.8                               # ~50 ms horizon at 10 ms per step: the servo answers in ~20 ms
   tau: 0.005
-  train_freq: 4
-  gradient_steps: 4                        # one gradient step per agent step
+  train_freq: 1
+  gradient_steps: 1
   ent_coef: auto
-  policy_kwargs:
-    net_arch: [256, 256]
-  eval_freq: 10000
-  eval_episodes: 1
-  checkpoint_freq: 50000
 
-svdp_gym/SvDP-Positive-v0: {}
-svdp_gym/SvDP-Negative-v0: {}
-svdp_gym/SvDP-Full-v0: {}
+default: *common
+svdp_gym/SvDP-Positive-v0: *common
+svdp_gym/SvDP-Negative-v0: *common
+svdp_gym/SvDP-Full-v0: *common

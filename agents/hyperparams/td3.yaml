@@ -1,45 +1,45 @@
-# TD3 hyperparameters for the SvDP envs (rl-baselines3-zoo style: `default` + per-id overrides).
-#
-# Residual RL (agents/residual.py): the agent's action, scaled per dimension (servo, valve) by
-# residual_scale, is added to the action of a thesis baseline that runs every 1 ms; the agent
-# decides every action_repeat ms. The actor starts near 0, so the agent starts at the baseline.
-# The default rides on the high-performance set with a small residual (0.1 of the servo speed
-# limit, 0.1 of the valve command range). On the conservative set the needed correction is a
-# feed-forward of up to ~0.5 of the servo range: with residual_scale 0.3-0.8 short TD3/SAC/PPO
-# runs (<= 60k steps) did not beat the conservative set itself (docs/agents.md, "Residual RL
-# on the conservative set"), so it is not the default.
-#
-# reward: velocity_error_scale_m_s 0.01 instead of the env's 0.1 m/s, so errors of 0.5-5 mm/s cost
-# 0.25 %-25 % of the tracking term per step instead of 0.0025 %-0.25 %; the pressure term is
-# unchanged. Evaluation always reports the physical metrics.
-default:
-  n_timesteps: 60000
-  n_envs: 1
-  env_kwargs:
-    action_repeat: 5                       # agent step 5 ms (the baseline still runs every 1 ms)
-    reward:
-      velocity_error_scale_m_s: 0.01
-  residual: high_performance
-  residual_scale: [0.1, 0.1]
+# TD3 hyperparameters for the SvDP envs, in rl-baselines3-zoo's schema (see sac.yaml for the
+# layout and the residual / observation / domain-randomisation choices, which are the same here).
+#   python train.py --algo td3
+#   python -m rl_zoo3.train --algo td3 --env svdp_gym/SvDP-Positive-v0 \
+#       --conf-file agents/hyperparams/td3.yaml --gym-packages svdp_gym
+# Not the default: with the same residual setup, 10k steps of TD3 ended at 1.40 times the
+# conservative set's rms velocity error on the validation sample where SAC reached 0.92
+# (docs/agents.md, "Choosing the default").
+common: &common
+  n_timesteps: 30000
   policy: MlpPolicy
-  learning_rate: 1.0e-3
-  buffer_size: 200000
-  learning_starts: 1000
-  batch_size: 256
-  gamma: 0.98                              # ~250 ms horizon at 5 ms per step
+  n_envs: 1
+  normalize: false
+  frame_stack: null
+  callback: null
+  env_kwargs:
+    trajectory: random
+    randomize: true
+    sensor_noise: true
+    reward:
+      velocity_error_scale_m_s: 0.03
+  env_wrapper:
+    - agents.residual.ResidualWrapper:
+        baseline: conservative
+        residual_scale: [1.0, 0.0]
+        action_repeat: 10
+    - agents.residual.ObservationSubset:
+        keys: [reference_position, reference_velocity, reference_acceleration, reference_velocity_preview_10ms,
+               reference_velocity_preview_25ms, reference_velocity_preview_50ms, reference_velocity_preview_100ms]
+  policy_kwargs: "dict(net_arch=[64, 64])"
+  noise_type: normal
+  noise_std: 0.2                           # on the residual: 0.2 of the servo range
+  learning_rate: 0.0003
+  buffer_size: 100000
+  learning_starts: 500
+  batch_size: 128
+  gamma: 0.9
   tau: 0.005
-  train_freq: 4
-  gradient_steps: 2                        # half a gradient step per agent step (2-core CPU budget)
-  action_noise: {type: normal, sigma: 0.1} # on the residual, i.e. 0.01 of the action range
-  policy_kwargs:
-    net_arch: [64, 64]
-  eval_freq: 10000
-  eval_episodes: 1
-  checkpoint_freq: 20000
+  train_freq: 2
+  gradient_steps: 1
 
-svdp_gym/SvDP-Positive-v0: {}
-svdp_gym/SvDP-Negative-v0:
-  n_timesteps: 80000
-svdp_gym/SvDP-Full-v0:
-  n_timesteps: 80000
-  residual: blended                        # the section 7.4 tanh blend of the two HP sets
+default: *common
+svdp_gym/SvDP-Positive-v0: *common
+svdp_gym/SvDP-Negative-v0: *common
+svdp_gym/SvDP-Full-v0: *common
