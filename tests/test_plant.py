@@ -79,18 +79,20 @@ def case2(model):
 @pytest.mark.slow
 @pytest.mark.parametrize("case", ["case1", "case2"])
 def test_step_tests_match_reference(case, request):
-    # Measured rms differences (velocity in % of peak / p_p / p_r): case 1 0.211 % / 0.048 /
-    # 0.048 bar, case 2 0.173 % / 0.023 / 0.021 bar. Bounds 0.5 % and 0.1 bar (2x and more).
+    # Measured rms differences (velocity in % of peak / p_p / p_r): case 1 0.0019 % / 0.0008 /
+    # 0.0014 bar, case 2 0.0025 % / 0.0020 / 0.0039 bar (the ROS2 integrator before: 0.211 % /
+    # 0.048 / 0.048 and 0.173 % / 0.023 / 0.021). Bounds 0.01 % and 0.01 bar (2.5x and more);
+    # appendix B.4 asks for 1 % and 0.2 bar.
     run = request.getfixturevalue(case)
     assert run.fast.shape == run.ref.shape == (run.inputs.shape[0], pl.N_STATES)
     assert np.all(np.isfinite(run.fast))
     peak = np.max(np.abs(run.ref[:, pl.X_VEL]))
     assert peak > 0.1  # the test really moves (peaks 0.38 and 0.17 m/s at the reversal)
     velocity_error = rms(run.fast[:, pl.X_VEL] - run.ref[:, pl.X_VEL]) / peak
-    assert velocity_error < 0.005, f"velocity rms error {100 * velocity_error:.3f} % of peak"
+    assert velocity_error < 1e-4, f"velocity rms error {100 * velocity_error:.4f} % of peak"
     for index in (pl.X_PP, pl.X_PR):
         error_bar = rms(run.fast[:, index] - run.ref[:, index]) / BAR
-        assert error_bar < 0.1, f"{pl.STATE_NAMES[index]} rms error {error_bar:.3f} bar"
+        assert error_bar < 0.01, f"{pl.STATE_NAMES[index]} rms error {error_bar:.4f} bar"
 
 
 @pytest.mark.slow
@@ -143,7 +145,7 @@ def test_positive_rotation_pressures_fall_to_floor(model, speed_rpm, duration_s)
 @pytest.mark.parametrize("speed_rpm, duration_s, min_rise_bar", [(250, 3.0, 0.1), (1000, 3.0, 3.0),
                                                                   (3000, 2.6, 20.0)])
 def test_negative_rotation_pressures_rise(model, speed_rpm, duration_s, min_rise_bar):
-    # Measured rise of the lowest chamber pressure (start -> end): +0.71, +9.6, +31.6 bar.
+    # Measured rise of the lowest chamber pressure (start -> end): +0.72, +9.55, +31.62 bar.
     x0, w = moving_start(0.750, -speed_rpm, model)
     states = pl.simulate(x0, np.tile([w, 0.0, 0.0], (int(duration_s * 1000), 1)), model)
     assert np.all(np.isfinite(states)) and states[-1, pl.X_POS] > 0.1
@@ -197,7 +199,7 @@ def test_rod_side_relief_caps_pressure(model, slams):
         / P.prv_flow_gain_m3_s_pa
     assert end[pl.X_PR] == pytest.approx(expected, abs=0.05 * BAR)
     assert 200 * BAR < end[pl.X_PR] < 206 * BAR
-    # Transient peak: measured 204.18 bar (0.14 bar above the settled value). Bound: settle + 1 bar.
+    # Transient peak: measured 204.21 bar (0.17 bar above the settled value). Bound: settle + 1 bar.
     assert states[:, pl.X_PR].max() <= end[pl.X_PR] + 1.0 * BAR
     assert states[:, pl.X_PP].max() < P.prv_crack_piston_pa
 
@@ -221,15 +223,15 @@ SUCTION_DROP_PA = (D_P * W_MAX / P.check_valve_gain) ** 2
 
 @pytest.mark.parametrize("seed", [0, 1, 2, 3])
 def test_no_pressure_far_below_tank_under_random_inputs(model, seed):
-    # Measured minima over seeds 0-3 (pump-side volumes): -0.114, -0.100, -0.101, -0.103 bar;
-    # chambers stay above +0.6 bar. The servo overshoots its 3000 rpm reference (zeta 0.35,
-    # reaching ~4000 rpm), so the pump briefly delivers more than D_p * 3000 rpm: the bound is the
-    # 3000 rpm drop plus 10 %. (Before the integrator's step splitting, the default 2 sub-steps
-    # reached -49 bar here.)
+    # Measured minima over seeds 0-3 (pump-side volumes): -0.121, -0.112, -0.107, -0.108 bar;
+    # chambers stay above +0.65 bar. The servo overshoots its reference (zeta 0.35: peaks of
+    # 3700-4500 rpm), so a suction valve passes more than D_p * 3000 rpm; the bound is its drop
+    # at the run's peak servo speed (0.17-0.26 bar; the minima reach 0.43-0.62 of it).
     states = pl.simulate(pl.rest_state(0.43, model), random_inputs(seed), model)
     assert np.all(np.isfinite(states))
     pressures = states[:, pl.X_PP:pl.X_PRP + 1]
-    assert pressures.min() >= P.tank_pressure_pa - 1.1 * SUCTION_DROP_PA
+    peak_flow = D_P * np.max(np.abs(states[:, pl.X_W]))
+    assert pressures.min() >= P.tank_pressure_pa - (peak_flow / P.check_valve_gain) ** 2
     assert pressures.max() < P.prv_crack_rod_pa + 10 * BAR
     assert np.all(states[:, pl.X_POS] > -0.5e-3) and np.all(states[:, pl.X_POS] < L_C + 0.5e-3)
 
@@ -255,7 +257,7 @@ BALANCE_TERMS = {
 BALANCE_PRESSURE = {"piston_chamber": (pl.X_PP, pl.A_BP), "rod_chamber": (pl.X_PR, pl.A_BR),
                     "piston_pump_volume": (pl.X_PPP, pl.A_BPP), "rod_pump_volume": (pl.X_PRP, pl.A_BRP)}
 BALANCE_DT_S = 5e-5
-BALANCE_RTOL = 5e-4
+BALANCE_RTOL = 1e-4
 
 
 def run_for_balance(model):
@@ -312,11 +314,11 @@ def continuity_terms(states, alg, volume_name):
 
 @pytest.mark.parametrize("volume_name", list(BALANCE_TERMS))
 def test_mass_conservation_per_control_volume(balance_run, volume_name):
-    # Measured residual / gross flow (sum of |terms|): 2.0e-4 (piston chamber: the check valve
-    # from V_pP opens within single 50 us steps), 4.7e-6 (rod chamber), 1.5e-4 and 5.0e-6 (pump
-    # volumes). Tolerance 5e-4 of the gross flow; the smallest term it must see, the rod-side
-    # leakage (5.4e-6 m^3), is 6x that, the piston-side leakage (1.9e-5 m^3) 10x. The rod-side
-    # check valve barely conducts in this run (1.5e-8 m^3) and is below what the check resolves.
+    # Measured residual / gross flow (sum of |terms|): 3.0e-5 (piston chamber: the check valve
+    # from V_pP opens within single 50 us steps), 4.6e-8 (rod chamber), 2.2e-5 and 9.2e-8 (pump
+    # volumes). Tolerance 1e-4 of the gross flow (3x the largest); the smallest term it must see,
+    # the rod-side leakage (5.3e-6 m^3), is 20x that. The rod-side check valve barely conducts in
+    # this run (2e-9 m^3) and is below what the check resolves.
     states, alg = balance_run
     stored, flows, displacement = continuity_terms(states, alg, volume_name)
     gross = sum(abs(v) for v in flows.values()) + abs(displacement)
@@ -387,7 +389,7 @@ def test_end_stops_hold_the_piston(model, slams):
     # Settled in the stop the penetration is F / k: 0.110 mm at the top (110 kN, the piston-side
     # relief thrust) and 0.066 mm at the bottom (66 kN) -- the ~0.1 mm documented in
     # components.end_stop_force. The impact itself goes deeper where M_eq is large (3950 kg at
-    # the top end, figure 2.9): measured peak 0.23 mm at the top, 0.09 mm at the bottom, within
+    # the top end, figure 2.9): measured peak 0.24 mm at the top, 0.10 mm at the bottom, within
     # the impact bound v sqrt(M_eq / k) + F / k.
     k = P.end_stop_stiffness_n_m
     for direction, states in slams.items():
@@ -633,12 +635,58 @@ def test_two_plants_are_bit_identical():
     assert np.array_equal(looped[-1], plants[0].state)
 
 
+def test_reset_forgets_the_integrator_state():
+    """The integrator keeps its Jacobian, step length and last right-hand side between periods;
+    reset and set_params drop them, so an episode does not depend on the one before."""
+    u = random_inputs(9, n=800)
+    fresh = pl.SvdpPlant()
+    fresh.reset(position_m=0.3)
+    used = pl.SvdpPlant()
+    used.reset(position_m=0.6)
+    for row in u[:400]:
+        used.step(*row)
+    assert used.workspace.counters["accepted_steps"] > 400
+    used.reset(position_m=0.3)
+    assert used.workspace.counters["accepted_steps"] == 0
+    for row in u:
+        fresh.step(*row)
+        used.step(*row)
+    assert np.array_equal(fresh.state, used.state) and np.array_equal(fresh.energy_j, used.energy_j)
+    used.set_params(P)
+    used.reset(state=fresh.state)
+    fresh.workspace.reset()
+    for row in u[:200]:
+        fresh.step(*row)
+        used.step(*row)
+    assert np.array_equal(fresh.state, used.state)
+
+
+def test_state_written_between_steps_is_not_stepped_from_the_cache():
+    """Writing ``plant.state`` between steps (as the env's restore does) makes the next step start
+    from the new state: the cached right-hand side belongs to the old one. Against a plant reset
+    to that state the step may differ by the Jacobian and step length it carries over (a
+    W-method's freedom; measured: no difference here), not by the stale derivative: stepped from
+    the old state's cache the same step lands 0.4 bar off in p_p and 2 bar in p_pP."""
+    plant, reference = pl.SvdpPlant(), pl.SvdpPlant()
+    plant.reset(position_m=0.6)
+    for row in random_inputs(10, n=300):
+        plant.step(*row)
+    target = pl.rest_state(0.3)
+    target[pl.X_W] = 150.0
+    plant.state[:] = target
+    reference.reset(state=target)
+    for plant_ in (plant, reference):
+        plant_.step(200.0, 0.4, 0.0)
+    assert abs(plant.state[pl.X_POS] - reference.state[pl.X_POS]) < 1e-9
+    assert np.all(np.abs(plant.state[pl.X_PP:pl.X_PRP + 1] - reference.state[pl.X_PP:pl.X_PRP + 1]) < 100.0)
+
+
 # --- 11. the pump-side volumes V_pP, V_rP (eq. 2.7, 2.8; not given in the thesis) -------------
 
 def test_pump_volume_choice_barely_matters(model):
     # Case 1 with V_pP = V_rP = 0.05 l vs 0.2 l (default 0.1 l). Measured: velocity rms
-    # difference 0.015 % of peak, chamber pressures 0.0055 / 0.0097 bar rms.
-    # Bounds: 0.1 % on velocity (6x), 0.05 bar rms on the pressures (5x).
+    # difference 0.0032 % of peak, chamber pressures 0.0069 / 0.0139 bar rms.
+    # Bounds: 0.1 % on velocity (30x), 0.05 bar rms on the pressures (3.6x).
     segments = step_test_segments(2250.0, 2.0)
     inputs = inputs_of(segments)
     x0 = pl.rest_state(0.75, model)
