@@ -93,17 +93,23 @@ def connect(address: str = LOCAL, num_cpus: int | None = None) -> bool:
     return False
 
 
-def limit_threads(cpus: int) -> int:
-    """Keep torch, numba and OpenMP to ``cpus`` threads in this process (and the ones it starts)."""
+def limit_threads(cpus: int, load: bool = True) -> int:
+    """Keep torch, numba and OpenMP to ``cpus`` threads in this process (and the ones it starts);
+    the torch thread count. ``load=False`` leaves torch and numba unloaded if they are: the
+    environment variables then set their thread counts when something imports them."""
     n = max(1, int(cpus))
     for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
         os.environ[var] = str(n)
-    import numba
-    import torch
+    if load or "numba" in sys.modules:
+        import numba
 
-    torch.set_num_threads(n)
-    numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
-    return torch.get_num_threads()
+        numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
+    if load or "torch" in sys.modules:
+        import torch
+
+        torch.set_num_threads(n)
+        return torch.get_num_threads()
+    return n
 
 
 # ----------------------------------------------------------------------------- suites on Ray
@@ -152,7 +158,7 @@ def combine(suite: bm.Suite, policies: Sequence[tuple[str, Any, Episodes]], *, r
 
 def _run_chunk(name: str, spec: Any, chunk: bm.Suite, resolver: str | Callable) -> Episodes:
     """A Ray task: ``chunk``'s episodes of one policy, in this worker, by the pool's own runner."""
-    limit_threads(1)
+    limit_threads(1, load=False)  # a baseline needs no torch
     report = bm.run_suite({name: spec}, chunk, workers=1, progress=False, resolver=resolver, n_resamples=1)
     return episodes_of(report, name)
 

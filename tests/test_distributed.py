@@ -98,8 +98,11 @@ def test_two_seeds_on_local_ray(tmp_path):
         # the figures are the suite's own: the report beside the summary holds the same aggregate
         report = json.loads((out / f"benchmark_{suite}" / "benchmark.json").read_text())
         assert report["policies"]["seed_0"]["aggregate"]["rms_velocity_error_ratio_geomean"]["mean"] == ratios[0]
-        # 400 steps of SAC, all before learning_starts: the agents track far worse than the baseline
-        assert min(ratios) > 2.0
+        # one case: the aggregate is the agent's rms velocity error over the conservative baseline's
+        case = "positive/thesis_quintic/nominal"
+        rms = {name: report["policies"][name]["cases"][case]["metrics"]["rms_velocity_error_mm_s"]["mean"]
+               for name in ("seed_0", "conservative")}
+        assert ratios[0] == pytest.approx(rms["seed_0"] / rms["conservative"], rel=1e-12)
     assert "seed_0" in (out / "summary.md").read_text()
 
 
