@@ -11,6 +11,7 @@ python3 -m venv "$venv"
 source "$venv/bin/activate"
 python -m pip install --upgrade pip >/dev/null
 # stable-baselines3 too: tests/test_env.py runs its env checker, here under RLlib's Gymnasium
-pip install torch==2.13.0 "ray[rllib]" stable-baselines3 pytest pyyaml -e .
+pip install torch==2.13.0 "ray[rllib]>=2.60,<3" stable-baselines3 pytest pyyaml -e .
 pip list 2>/dev/null | grep -iE '^(ray|gymnasium|torch|numpy|stable.baselines3) '
 python -m pytest tests/test_rllib.py tests/test_env.py -m "not slow" -q
+python -m pytest tests/test_rllib_benchmark.py -q
