@@ -2,40 +2,47 @@
 
 Training on this machine is bound by the learner, not by the simulator, so the set-up that
 gets a policy past the conservative baseline soonest is a matter of update ratio, threads,
-vectorisation and library. Every set-up here trains on the same env: the chosen id with
-``trajectory="random", randomize=True, sensor_noise=True`` and the ``env_kwargs`` of
-``agents/hyperparams/sac.yaml`` (5 ms agent step, its reward scale); every one is plain RL
-(no residual: a residual on a thesis set would start at that set's figure, not learn it).
+vectorisation and library. Every set-up trains on the chosen id with ``trajectory="random",
+randomize=True, sensor_noise=True``. All but the first are plain RL on the env of the shipped
+plain-SAC agents (``env_kwargs`` of ``agents/trained/sac_<id>.json``: 5 ms agent step, their
+reward scale), so that they differ only in learner; the first is the project's current
+``sac.yaml`` in full, residual wrappers and its own env kwargs included.
 
-Every ``--eval-every`` agent steps the deterministic policy runs on a fixed sample of the
-validation suite (``--cases``, ``--eval-seeds`` seeds per stochastic case; the evaluation
-time is not counted as training time). Its aggregate is the geometric mean over the sample's
-cases of its rms velocity error over the conservative baseline's on the same seeds
+Every ``--eval-every`` agent steps (and no sooner than ``--eval-min-s`` training seconds after
+the last evaluation) the deterministic policy runs on a fixed sample of the validation suite
+(``--cases``, ``--eval-seeds`` seeds per stochastic case); the evaluation time is not counted
+as training time. Its aggregate is the geometric mean over the sample's cases of its rms
+velocity error over the conservative baseline's on the same seeds
 (:func:`svdp_gym.benchmark.ratio_geomean`); the conservative figures are computed once. A
 set-up *reaches* the conservative aggregate at the first evaluation with a ratio below 1 and
 no terminated episode, and stops there, or at ``--budget-s`` seconds of training. Its last
 policy then runs on every validation case of the id (``--final-seeds`` seeds per stochastic
 case): the final validation ratio.
 
-Set-ups (``--setups``; each one runs in its own process, one after the other):
+Set-ups (``--setups``; each runs in its own process, one after the other; the hyperparameter
+files are read once, at the start, so that an edit during a run cannot split it):
 
-* ``sb3_sac_yaml``: SB3 SAC with ``sac.yaml`` as the project trains it (1 torch thread);
-* ``sb3_sac_ratio_1thread`` / ``sb3_sac_ratio_threads``: the same with a quarter of the
-  gradient steps per agent step (train_freq 8, gradient_steps 2) on a batch of 512, with 1
-  torch thread / torch's default thread count;
-* ``sb3_ppo_16envs``: SB3 PPO (``ppo.yaml`` without its residual) on 16 envs in a
-  DummyVecEnv, 256 steps per env per rollout;
-* ``sbx_sac`` / ``sbx_tqc`` / ``sbx_crossq``: the JAX port (``sbx-rl``) with the
-  ``sac.yaml`` values (CrossQ: its own learning rate 1e-3, no target network, a 512-wide
+* ``sb3_sac_project``: SB3 SAC with ``agents/hyperparams/sac.yaml`` as train.py reads it
+  (its ``env_kwargs`` and ``env_wrapper``: see that file), 1 torch thread as train.py;
+* ``sb3_sac_yaml_args``: SB3 SAC with the algorithm arguments of ``sac.yaml`` on the plain env;
+* ``sb3_sac_shipped``: SB3 SAC with the hyperparameters of the shipped plain-SAC agents
+  (``hyperparams`` of their json; 1 gradient step of batch 256 per agent step);
+* ``sb3_sac_ratio_1thread`` / ``sb3_sac_ratio_threads``: the shipped ones with a quarter of
+  the gradient steps per agent step (train_freq 8, gradient_steps 2) on a batch of 512,
+  with 1 torch thread / torch's default thread count;
+* ``sb3_ppo_16envs``: SB3 PPO with the algorithm arguments of ``ppo.yaml`` on 16 plain envs
+  in a DummyVecEnv, 256 steps per env per rollout, batch 512;
+* ``sbx_sac`` / ``sbx_tqc`` / ``sbx_crossq``: the JAX port (``sbx-rl``) with the algorithm
+  arguments of ``sac.yaml`` (CrossQ: learning rate 1e-3, no target network, a 512-wide
   critic). They run under ``--sbx-python`` (default: this interpreter), e.g. a separate
   venv; where sbx does not import there the row says so.
 
 Before the set-ups the per-env cost of the vector envs is measured (random actions, agent
-steps of the training env): the bare env, a DummyVecEnv of 1, 8 and 16 Monitor-wrapped envs
-and a SubprocVecEnv of 2.
+steps of the plain env): the bare env, a DummyVecEnv of 1, 8 and 16 Monitor-wrapped envs and
+a SubprocVecEnv of 2.
 
-    nice -n 10 python benchmarks/training_speed.py --budget-s 180
-    python benchmarks/training_speed.py --setups sb3_sac_yaml --budget-s 20 --out /tmp/ts
+    nice -n 10 python benchmarks/training_speed.py --budget-s 130 --eval-seeds 1 --final-seeds 1
+    python benchmarks/training_speed.py --setups sb3_sac_shipped --budget-s 20 --out /tmp/ts
 
 Writes ``OUT/training_speed.json`` and ``OUT/training_speed.md`` (default
 ``runs/training_speed/``) and prints the table.
@@ -43,7 +50,10 @@ Writes ``OUT/training_speed.json`` and ``OUT/training_speed.md`` (default
 from __future__ import annotations
 
 import argparse
+import copy
+import dataclasses
 import functools
+import importlib
 import json
 import math
 import os
@@ -73,7 +83,11 @@ DEFAULT_CASES = {
 }
 """Validation cases (without the direction prefix) of the stopping criterion, per direction."""
 REFERENCE_RESOLVER = "agents.benchmark:resolve_policy"
-HYPERPARAMS_DIR = Path(__file__).resolve().parent.parent / "agents" / "hyperparams"
+AGENTS_DIR = Path(__file__).resolve().parent.parent / "agents"
+HYPERPARAMS_DIR = AGENTS_DIR / "hyperparams"
+SHIPPED_DIR = AGENTS_DIR / "trained"
+RESIDUAL_WRAPPER = "agents.residual.ResidualWrapper"
+OBSERVATION_SUBSET = "agents.residual.ObservationSubset"
 BOOTSTRAP_RESAMPLES = 500
 OVERHEAD_ENV_COUNTS = (1, 8, 16)
 OVERHEAD_SUBPROC_ENVS = 2
@@ -90,9 +104,18 @@ class Setup:
     algo: str
     what: str
     hyperparams: Mapping[str, Any] = field(default_factory=dict)
+    env_kwargs: Mapping[str, Any] = field(default_factory=dict)
+    """Plain kwargs of ``gym.make``."""
+    wrappers: tuple[tuple[str, Mapping[str, Any]], ...] = ()
+    """(class path, kwargs) applied in order around the env (the zoo's ``env_wrapper``)."""
     n_envs: int = 1
     threads: int | None = 1
     """torch threads; None keeps torch's default."""
+
+    @classmethod
+    def from_plain(cls, data: Mapping[str, Any]) -> "Setup":
+        """The inverse of ``dataclasses.asdict`` through JSON (lists back to tuples)."""
+        return cls(**{**data, "wrappers": tuple((path, dict(kw)) for path, kw in data.get("wrappers", ()))})
 
     @property
     def on_policy(self) -> bool:
@@ -146,27 +169,79 @@ def _yaml(algo: str, env_id: str) -> dict[str, Any]:
     return out
 
 
+def env_wrappers(value: Any) -> tuple[tuple[str, dict[str, Any]], ...]:
+    """The zoo's ``env_wrapper`` (a class path, ``{path: kwargs}``, or a list of them) as pairs."""
+    if not value:
+        return ()
+    items = value if isinstance(value, list) else [value]
+    out = []
+    for item in items:
+        if isinstance(item, str):
+            out.append((item, {}))
+        elif isinstance(item, dict) and len(item) == 1:
+            (path, kwargs), = item.items()
+            out.append((str(path), dict(kwargs or {})))
+        else:
+            raise ValueError(f"env_wrapper entries must be a class path or {{path: kwargs}}, got {item!r}")
+    return tuple(out)
+
+
+def shipped_sac(env_id: str) -> dict[str, Any]:
+    """``env_kwargs`` and ``hyperparams`` of the shipped plain-SAC agent of ``env_id``."""
+    path = SHIPPED_DIR / f"sac_{env_id.split('/')[-1]}.json"
+    meta = json.loads(path.read_text())
+    if meta.get("residual"):
+        raise ValueError(f"{path} is not a plain-RL agent (residual {meta['residual']!r})")
+    hyperparams = json.loads(json.dumps(meta["hyperparams"]))
+    hyperparams.get("policy_kwargs", {}).pop("use_sde", None)  # SB3's own addition on save
+    return {"env_kwargs": meta["env_kwargs"], "hyperparams": hyperparams}
+
+
+def plain_env_kwargs(env_id: str) -> dict[str, Any]:
+    """The plain-RL training env: the shipped SAC agent's ``env_kwargs`` and :data:`TRAINING_CONDITIONS`."""
+    return {**shipped_sac(env_id)["env_kwargs"], **TRAINING_CONDITIONS}
+
+
 def setups(env_id: str) -> dict[str, Setup]:
     """The benchmarked set-ups, with the hyperparameter files read now."""
+    plain = plain_env_kwargs(env_id)
+    project = hyperparams_entry("sac", env_id)
+    project_env = dict(project.get("env_kwargs") or {})
     sac = _yaml("sac", env_id)
-    ratio = {**sac, "train_freq": 8, "gradient_steps": 2, "batch_size": 512}
+    shipped = shipped_sac(env_id)["hyperparams"]
+    ratio = {**shipped, "train_freq": 8, "gradient_steps": 2, "batch_size": 512}
+    ratio_what = "train_freq 8, gradient_steps 2, batch 512"
     ppo = {**_yaml("ppo", env_id), "n_steps": 256, "batch_size": 512}
     sbx_sac = {k: v for k, v in sac.items() if k != "policy"}
     crossq = {k: v for k, v in sbx_sac.items() if k != "tau"}
-    crossq.update(learning_rate=1e-3, policy_kwargs={"net_arch": {"pi": [256, 256], "qf": [512, 512]}})
-    ratio_what = "train_freq 8, gradient_steps 2, batch 512"
+    crossq.update(learning_rate=1e-3, policy_kwargs={**crossq.get("policy_kwargs", {}),
+                                                     "net_arch": {"pi": [256, 256], "qf": [512, 512]}})
+
+    def args(hp: Mapping[str, Any]) -> str:
+        net = (hp.get("policy_kwargs") or {}).get("net_arch")
+        return (f"net {net}, lr {hp.get('learning_rate')}, gamma {hp.get('gamma')}, batch {hp.get('batch_size')}, "
+                f"train_freq {hp.get('train_freq')}, gradient_steps {hp.get('gradient_steps')}")
+
+    wrappers = env_wrappers(project.get("env_wrapper"))
+    wrapped = " + ".join(path.rsplit(".", 1)[-1] for path, _ in wrappers) or "no wrapper"
     out = [
-        Setup("sb3_sac_yaml", "sb3", "sac",
-              f"SB3 SAC, sac.yaml (train_freq {sac.get('train_freq')}, gradient_steps {sac.get('gradient_steps')}, "
-              f"batch {sac.get('batch_size')}), 1 torch thread", sac),
-        Setup("sb3_sac_ratio_1thread", "sb3", "sac", f"SB3 SAC, {ratio_what}, 1 torch thread", ratio),
-        Setup("sb3_sac_ratio_threads", "sb3", "sac", f"SB3 SAC, {ratio_what}, torch default threads", ratio,
-              threads=None),
-        Setup("sb3_ppo_16envs", "sb3", "ppo", "SB3 PPO, ppo.yaml, 16 envs (DummyVecEnv), n_steps 256, batch 512",
-              ppo, n_envs=16),
-        Setup("sbx_sac", "sbx", "sac", "SBX SAC, sac.yaml values", sbx_sac),
-        Setup("sbx_tqc", "sbx", "tqc", "SBX TQC, sac.yaml values", sbx_sac),
-        Setup("sbx_crossq", "sbx", "crossq", "SBX CrossQ, sac.yaml values, lr 1e-3, critic 512x512", crossq),
+        Setup("sb3_sac_project", "sb3", "sac", f"SB3 SAC, sac.yaml in full ({wrapped}; {args(sac)}), 1 thread",
+              sac, project_env, wrappers),
+        Setup("sb3_sac_yaml_args", "sb3", "sac", f"SB3 SAC, plain env, sac.yaml's arguments ({args(sac)}), 1 thread",
+              sac, plain),
+        Setup("sb3_sac_shipped", "sb3", "sac", f"SB3 SAC, plain env, shipped agents' ({args(shipped)}), 1 thread",
+              shipped, plain),
+        Setup("sb3_sac_ratio_1thread", "sb3", "sac", f"SB3 SAC, plain env, shipped with {ratio_what}, 1 thread",
+              ratio, plain),
+        Setup("sb3_sac_ratio_threads", "sb3", "sac", f"SB3 SAC, plain env, shipped with {ratio_what}, "
+              "torch default threads", ratio, plain, threads=None),
+        Setup("sb3_ppo_16envs", "sb3", "ppo", f"SB3 PPO, plain env x 16 (DummyVecEnv), ppo.yaml's arguments "
+              f"(net {(ppo.get('policy_kwargs') or {}).get('net_arch')}, gamma {ppo.get('gamma')}), n_steps 256, batch 512",
+              ppo, plain, n_envs=16),
+        Setup("sbx_sac", "sbx", "sac", "SBX SAC, plain env, sac.yaml's arguments", sbx_sac, plain),
+        Setup("sbx_tqc", "sbx", "tqc", "SBX TQC, plain env, sac.yaml's arguments", sbx_sac, plain),
+        Setup("sbx_crossq", "sbx", "crossq", "SBX CrossQ, plain env, sac.yaml's arguments, lr 1e-3, critic 512x512",
+              crossq, plain),
     ]
     return {s.name: s for s in out}
 
@@ -180,16 +255,21 @@ def env_id_of(env: str) -> str:
     raise ValueError(f"--env must be one of {sorted(ENV_IDS)} or a direction {sorted(ENV_ID_OF)}, got {env!r}")
 
 
-def training_env_kwargs(env_id: str) -> dict[str, Any]:
-    """Plain env kwargs of training: sac.yaml's ``env_kwargs`` and :data:`TRAINING_CONDITIONS`."""
-    return {**(hyperparams_entry("sac", env_id).get("env_kwargs") or {}), **TRAINING_CONDITIONS}
+def _import(path: str) -> Any:
+    module, _, name = path.rpartition(".")
+    return getattr(importlib.import_module(module), name)
 
 
-def make_env(env_id: str, kwargs: Mapping[str, Any], seed: int) -> gym.Env:
-    """Monitor-wrapped ``gym.make(env_id, **kwargs)`` (plain mappings: the env builds its configs), seeded."""
+def make_env(env_id: str, kwargs: Mapping[str, Any], seed: int,
+             wrappers: Sequence[tuple[str, Mapping[str, Any]]] = ()) -> gym.Env:
+    """Monitor-wrapped ``gym.make(env_id, **kwargs)`` (plain mappings: the env builds its configs)
+    inside ``wrappers``, seeded."""
     from stable_baselines3.common.monitor import Monitor
 
-    env = Monitor(gym.make(env_id, **kwargs))
+    env = gym.make(env_id, **kwargs)
+    for path, wrapper_kwargs in wrappers:
+        env = _import(path)(env, **wrapper_kwargs)
+    env = Monitor(env)
     env.reset(seed=seed)
     env.action_space.seed(seed)
     return env
@@ -259,7 +339,7 @@ def suite_ratio(policy: Any, suite: bm.Suite, reference: Mapping[str, list[dict]
 
 def build_model(setup: Setup, env, seed: int):
     """The SB3 or SBX model of ``setup`` on the vector env ``env`` (CPU)."""
-    kwargs = dict(setup.hyperparams)
+    kwargs = copy.deepcopy(dict(setup.hyperparams))  # SB3 adds entries to policy_kwargs
     policy = kwargs.pop("policy", "MlpPolicy")
     if setup.library == "sb3":
         import stable_baselines3 as sb3
@@ -306,7 +386,8 @@ def _stop_callback(evaluate, eval_every: int, eval_min_s: float, budget_s: float
         def evaluate_now(self) -> dict[str, Any]:
             train_s = self.train_s()
             t = time.perf_counter()
-            result = {"timesteps": int(self.num_timesteps), "train_s": round(train_s, 2), **evaluate(self.model)}
+            result = {"timesteps": int(self.num_timesteps), "train_s": round(train_s, 2),
+                      "wall_s": round(t - self.t0, 2), **evaluate(self.model)}
             self.eval_s += time.perf_counter() - t
             self.last = self.num_timesteps
             self.last_s = train_s
@@ -337,23 +418,37 @@ def _stop_callback(evaluate, eval_every: int, eval_min_s: float, budget_s: float
     return StopAtReference()
 
 
+def agent_policy(setup: Setup, model: Any, direction: str) -> Any:
+    """``model`` behind :class:`agents.AgentPolicy` for the 1 ms env: the set-up's action repeat,
+    and the residual baseline and observation entries of its wrappers."""
+    from agents.residual import AgentPolicy
+
+    kwargs: dict[str, Any] = {"action_repeat": int(setup.env_kwargs.get("action_repeat", 1)), "name": setup.name}
+    for path, wrapper_kwargs in setup.wrappers:
+        if path == RESIDUAL_WRAPPER:
+            kwargs.update(residual=wrapper_kwargs["baseline"], residual_scale=wrapper_kwargs.get("residual_scale", 0.1),
+                          action_repeat=int(wrapper_kwargs.get("action_repeat", 1)), direction=direction)
+        elif path == OBSERVATION_SUBSET:
+            kwargs["observation_keys"] = list(wrapper_kwargs["keys"])
+        else:
+            raise ValueError(f"set-up {setup.name}: no evaluation replay for the wrapper {path}")
+    return AgentPolicy(model, **kwargs)
+
+
 def run_setup(setup: Setup, plan: Mapping[str, Any]) -> dict[str, Any]:
     """Train ``setup`` as ``plan`` says (see :func:`make_plan`); its result row."""
     import torch
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    from agents.residual import AgentPolicy
-
     if setup.threads is not None:
         torch.set_num_threads(setup.threads)
     env_id, direction = plan["env_id"], ENV_IDS[plan["env_id"]]
-    action_repeat = int(plan["env_kwargs"].get("action_repeat", 1))
     sample = sample_suite(direction, plan["cases"], plan["eval_seeds"])
 
     def evaluate(model) -> dict[str, Any]:
-        return suite_ratio(AgentPolicy(model, action_repeat, name=setup.name), sample, plan["reference"]["sample"])
+        return suite_ratio(agent_policy(setup, model, direction), sample, plan["reference"]["sample"])
 
-    env = DummyVecEnv([functools.partial(make_env, env_id, plan["env_kwargs"], plan["seed"] + rank)
+    env = DummyVecEnv([functools.partial(make_env, env_id, setup.env_kwargs, plan["seed"] + rank, setup.wrappers)
                        for rank in range(setup.n_envs)])
     env.seed(plan["seed"])
     t_build = time.perf_counter()
@@ -363,12 +458,12 @@ def run_setup(setup: Setup, plan: Mapping[str, Any]) -> dict[str, Any]:
     model.learn(10**9, callback=callback, progress_bar=False)
     train_s = callback.train_s()
     steps = int(model.num_timesteps)
-    if not callback.evaluations or callback.evaluations[-1]["timesteps"] != steps:
-        callback.evaluate_now()
+    if callback.reached is None and (not callback.evaluations or callback.evaluations[-1]["timesteps"] != steps):
+        callback.evaluate_now()  # (a policy that reached is the one evaluated: it stops within that rollout)
     env.close()
     final = None
     if plan["final_seeds"]:
-        final = suite_ratio(AgentPolicy(model, action_repeat, name=setup.name),
+        final = suite_ratio(agent_policy(setup, model, direction),
                             direction_suite(direction, plan["final_seeds"]), plan["reference"]["final"])
     learning_steps, learning_s = callback.learning_from or (steps, train_s)
     learning_rate = (steps - learning_steps) / (train_s - learning_s) if train_s > learning_s else math.nan
@@ -377,7 +472,8 @@ def run_setup(setup: Setup, plan: Mapping[str, Any]) -> dict[str, Any]:
     reached = callback.reached
     return {
         "setup": setup.name, "what": setup.what, "library": setup.library, "algo": setup.algo,
-        "n_envs": setup.n_envs, "hyperparams": _plain(setup.hyperparams),
+        "n_envs": setup.n_envs, "hyperparams": _plain(setup.hyperparams), "env_kwargs": _plain(setup.env_kwargs),
+        "wrappers": _plain(setup.wrappers),
         "torch_threads": torch.get_num_threads(), "build_s": round(build_s, 2),
         "train_s": round(train_s, 1), "timesteps": steps,
         "steps_per_s": steps / train_s if train_s > 0 else math.nan,
@@ -386,6 +482,7 @@ def run_setup(setup: Setup, plan: Mapping[str, Any]) -> dict[str, Any]:
         "reached": reached is not None,
         "reached_timesteps": reached["timesteps"] if reached else None,
         "reached_train_s": reached["train_s"] if reached else None,
+        "reached_wall_s": reached["wall_s"] if reached else None,
         "best_ratio": best["ratio"], "best_ratio_timesteps": best["timesteps"],
         "final_sample_ratio": callback.evaluations[-1]["ratio"],
         "final_validation": final,
@@ -401,55 +498,74 @@ def _plain(value: Any) -> Any:
 # ----------------------------------------------------------------------------- vector-env overhead
 
 
-def vec_env_overhead(env_id: str, kwargs: Mapping[str, Any], steps: int, seed: int = 0) -> dict[str, float]:
-    """Microseconds per agent step with random actions: the bare env and the vector envs."""
+def vec_env_overhead(env_id: str, kwargs: Mapping[str, Any], steps: int, repeats: int = 3,
+                     seed: int = 0) -> dict[str, float]:
+    """Microseconds per agent step with random actions: the bare env and the vector envs.
+
+    Each figure is the fastest of ``repeats`` blocks of ``steps`` agent steps, the
+    configurations taking turns, after an untimed warm-up block: on a shared machine the
+    fastest block is the one least slowed by the other jobs.
+    """
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     rng = np.random.default_rng(seed)
-    env = make_env(env_id, kwargs, seed).env  # without the Monitor: the bare env of gym.make
-    actions = rng.uniform(-1.0, 1.0, size=(steps, 2)).astype(np.float32)
-    t0 = time.perf_counter()
-    for action in actions:
-        _, _, terminated, truncated, _ = env.step(action)
-        if terminated or truncated:
-            env.reset()
-    out = {"bare_env": 1e6 * (time.perf_counter() - t0) / steps}
-    env.close()
+    bare = make_env(env_id, kwargs, seed).env  # without the Monitor: the bare env of gym.make
 
-    def timed(vec, n: int) -> float:
-        block = rng.uniform(-1.0, 1.0, size=(max(steps // n, 1), n, 2)).astype(np.float32)
+    def step_bare(block: np.ndarray) -> None:
+        for action in block[:, 0]:
+            _, _, terminated, truncated, _ = bare.step(action)
+            if terminated or truncated:
+                bare.reset()
+
+    def makers(n: int) -> list:
+        return [functools.partial(make_env, env_id, kwargs, seed + i) for i in range(n)]
+
+    envs: dict[str, tuple[Any, int]] = {"bare_env": (step_bare, 1)}
+    vecs = [DummyVecEnv(makers(n)) for n in OVERHEAD_ENV_COUNTS]
+    vecs.append(SubprocVecEnv(makers(OVERHEAD_SUBPROC_ENVS), start_method="fork"))
+    for vec in vecs:
         vec.reset()
-        t = time.perf_counter()
-        for a in block:
-            vec.step(a)
-        per_step = 1e6 * (time.perf_counter() - t) / (len(block) * n)
-        vec.close()
-        return per_step
+        kind = "subproc" if isinstance(vec, SubprocVecEnv) else "dummy"
 
-    for n in OVERHEAD_ENV_COUNTS:
-        out[f"dummy_{n}"] = timed(DummyVecEnv([functools.partial(make_env, env_id, kwargs, seed + i)
-                                               for i in range(n)]), n)
-    n = OVERHEAD_SUBPROC_ENVS
-    out[f"subproc_{n}"] = timed(SubprocVecEnv([functools.partial(make_env, env_id, kwargs, seed + i)
-                                               for i in range(n)], start_method="fork"), n)
-    return out
+        def step_vec(block: np.ndarray, vec=vec) -> None:
+            for actions in block:
+                vec.step(actions)
+
+        envs[f"{kind}_{vec.num_envs}"] = (step_vec, vec.num_envs)
+    best = {name: math.inf for name in envs}
+    try:
+        for repeat in range(repeats + 1):
+            for name, (run, n) in envs.items():
+                block = rng.uniform(-1.0, 1.0, size=(max(steps // n, 1), n, 2)).astype(np.float32)
+                t = time.perf_counter()
+                run(block if repeat else block[: max(len(block) // 10, 1)])
+                if repeat:
+                    best[name] = min(best[name], 1e6 * (time.perf_counter() - t) / (len(block) * n))
+    finally:
+        bare.close()
+        for vec in vecs:
+            vec.close()
+    return best
 
 
 # ----------------------------------------------------------------------------- the run
 
 
-def make_plan(args: argparse.Namespace) -> dict[str, Any]:
-    """What every set-up's process needs: env, sample, reference episodes, budget."""
+def make_plan(args: argparse.Namespace, with_reference: bool = True) -> dict[str, Any]:
+    """What every set-up's process needs: env, sample, reference episodes (unless not
+    ``with_reference``), budget."""
     env_id = env_id_of(args.env)
     direction = ENV_IDS[env_id]
     cases = list(args.cases or DEFAULT_CASES[direction])
     sample = sample_suite(direction, cases, args.eval_seeds)
-    t0 = time.perf_counter()
-    reference = {"sample": reference_episodes(sample)}
-    if args.final_seeds:
-        reference["final"] = reference_episodes(direction_suite(direction, args.final_seeds))
-    print(f"conservative reference: {time.perf_counter() - t0:.1f} s", flush=True)
-    return {"env_id": env_id, "env_kwargs": training_env_kwargs(env_id), "cases": [c.name for c in sample.cases],
+    reference: dict[str, Any] = {}
+    if with_reference:
+        t0 = time.perf_counter()
+        reference["sample"] = reference_episodes(sample)
+        if args.final_seeds:
+            reference["final"] = reference_episodes(direction_suite(direction, args.final_seeds))
+        print(f"conservative reference: {time.perf_counter() - t0:.1f} s", flush=True)
+    return {"env_id": env_id, "env_kwargs": plain_env_kwargs(env_id), "cases": [c.name for c in sample.cases],
             "eval_seeds": args.eval_seeds, "final_seeds": args.final_seeds, "eval_every": args.eval_every,
             "eval_min_s": args.eval_min_s,
             "budget_s": args.budget_s, "seed": args.seed, "reference": reference}
@@ -457,8 +573,7 @@ def make_plan(args: argparse.Namespace) -> dict[str, Any]:
 
 def _child(args: argparse.Namespace) -> int:
     plan = json.loads(Path(args.plan).read_text())
-    names = setups(plan["env_id"])
-    result = run_setup(names[args.child], plan)
+    result = run_setup(Setup.from_plain(plan["setups"][args.child]), plan)
     Path(args.result).write_text(json.dumps(result, indent=1, allow_nan=True) + "\n")
     return 0
 
@@ -524,11 +639,12 @@ def markdown(report: Mapping[str, Any]) -> str:
             "setup": row["setup"], "what": row["what"], "sps": row["learning_steps_per_s"],
             "reach": _reach_cell(row, report["budget_s"]), "steps": str(row["timesteps"]),
             "sample": row["final_sample_ratio"],
-            "final": (f"{final['ratio']:.3f} [{final['ratio_ci95'][0]:.3f}, {final['ratio_ci95'][1]:.3f}]"
+            "final": (f"{final['ratio']:.3f}" + (" [{:.3f}, {:.3f}]".format(*final["ratio_ci95"])
+                                                  if final["ratio_ci95"][0] < final["ratio_ci95"][1] else "")
                       + (f", {final['terminated_episodes']} terminated" if final["terminated_episodes"] else "")
                       if final else "-"),
         })
-    lines = [format_table(rows, [("setup", "set-up"), ("what", "configuration"), ("sps", "agent steps/s while learning"),
+    lines = [] if not rows else [format_table(rows, [("setup", "set-up"), ("what", "configuration"), ("sps", "agent steps/s while learning"),
                                  ("reach", "to reach ratio < 1 (steps, training s)"), ("steps", "steps trained"),
                                  ("sample", "last sample ratio"), ("final", "final validation ratio [95 %]")],
                           floatfmt={"sps": ".0f", "sample": ".3f"})]
@@ -536,16 +652,17 @@ def markdown(report: Mapping[str, Any]) -> str:
     if overhead:
         bare = overhead["bare_env"]
         rows = [{"env": k, "us": v, "extra": v - bare} for k, v in overhead.items()]
-        lines += ["", format_table(rows, [("env", "env"), ("us", "us per agent step"),
-                                          ("extra", "over the bare env [us]")], floatfmt=".0f")]
+        lines += [""] * bool(lines) + [format_table(rows, [("env", "env"), ("us", "us per agent step"),
+                                                          ("extra", "over the bare env [us]")], floatfmt=".0f")]
     return "\n".join(lines) + "\n"
 
 
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--env", default=ENV_ID_OF["positive"], help="env id or direction (default the positive id)")
-    p.add_argument("--setups", nargs="+", default=None, metavar="NAME",
-                   help="set-ups to run, in this order (default all: see the module docstring)")
+    p.add_argument("--setups", nargs="*", default=None, metavar="NAME",
+                   help="set-ups to run, in this order (default all: see the module docstring; none: only the "
+                        "vector-env overhead)")
     p.add_argument("--budget-s", type=float, default=300.0, help="training seconds per set-up (default 300)")
     p.add_argument("--eval-every", type=int, default=2500, help="agent steps between evaluations (default 2500)")
     p.add_argument("--eval-min-s", type=float, default=15.0,
@@ -560,6 +677,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="training seed (default 0)")
     p.add_argument("--overhead-steps", type=int, default=3000,
                    help="agent steps of each vector-env overhead measurement; 0 skips it (default 3000)")
+    p.add_argument("--overhead-repeats", type=int, default=3,
+                   help="timed blocks per vector-env configuration, the fastest counts (default 3)")
     p.add_argument("--sbx-python", default=sys.executable, help="interpreter of the sbx set-ups (default this one)")
     p.add_argument("--out", default=str(DEFAULT_OUT), help=f"output directory (default {DEFAULT_OUT})")
     p.add_argument("--child", default=None, help=argparse.SUPPRESS)
@@ -577,14 +696,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as exc:
         parser().error(str(exc))
     available = setups(env_id)
-    names = args.setups or list(available)
+    names = list(available) if args.setups is None else args.setups
     unknown = [n for n in names if n not in available]
     if unknown:
         parser().error(f"unknown set-up(s) {', '.join(unknown)}; choose from {', '.join(available)}")
     if (args.budget_s <= 0 or args.eval_every < 1 or args.eval_seeds < 1 or args.final_seeds < 0
-            or args.overhead_steps < 0 or args.eval_min_s < 0):
-        parser().error("--budget-s must be > 0, --eval-every and --eval-seeds >= 1, --final-seeds, --eval-min-s "
-                       "and --overhead-steps >= 0")
+            or args.overhead_steps < 0 or args.eval_min_s < 0 or args.overhead_repeats < 1):
+        parser().error("--budget-s must be > 0, --eval-every, --eval-seeds and --overhead-repeats >= 1, "
+                       "--final-seeds, --eval-min-s and --overhead-steps >= 0")
     try:
         sample_suite(ENV_IDS[env_id], args.cases or DEFAULT_CASES[ENV_IDS[env_id]], 1)
     except ValueError as exc:
@@ -593,9 +712,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     report: dict[str, Any] = {"command": shlex.join([sys.executable, *sys.argv]), "machine_start": machine_state()}
-    plan = make_plan(args)
+    plan = make_plan(args, with_reference=bool(names))
+    plan["setups"] = {name: dataclasses.asdict(available[name]) for name in names}
     if args.overhead_steps:
-        report["vec_env_overhead"] = vec_env_overhead(env_id, plan["env_kwargs"], args.overhead_steps, args.seed)
+        report["vec_env_overhead"] = vec_env_overhead(env_id, plan["env_kwargs"], args.overhead_steps,
+                                                      args.overhead_repeats, args.seed)
         print("vector-env overhead [us per agent step]: "
               + ", ".join(f"{k} {v:.0f}" for k, v in report["vec_env_overhead"].items()), flush=True)
     plan_path = out / "plan.json"

@@ -56,7 +56,7 @@ def test_unknown_case_and_setup_are_refused(capsys, tmp_path):
 
 
 def test_both_hyperparameter_schemas_resolve(tmp_path, monkeypatch):
-    """The project's `default` + per-id override and the zoo's complete per-id entries."""
+    """The project's former `default` + per-id override and the zoo's complete per-id entries."""
     ts = _module()
     monkeypatch.setattr(ts, "HYPERPARAMS_DIR", tmp_path)
     env_id = ts.ENV_ID_OF["positive"]
@@ -69,10 +69,47 @@ def test_both_hyperparameter_schemas_resolve(tmp_path, monkeypatch):
     assert ts._yaml("sac", env_id) == {"policy_kwargs": {"net_arch": [64, 64]}, "learning_rate": 0.001}
 
 
+def test_setups_follow_the_files():
+    """The project set-up is sac.yaml in full; the plain ones share the shipped agent's env."""
+    import yaml
+
+    ts = _module()
+    env_id = ts.ENV_ID_OF["positive"]
+    entry = yaml.safe_load((ts.HYPERPARAMS_DIR / "sac.yaml").read_text())[env_id]
+    shipped = json.loads((ts.SHIPPED_DIR / "sac_SvDP-Positive-v0.json").read_text())
+    found = ts.setups(env_id)
+    project = found["sb3_sac_project"]
+    assert project.env_kwargs == entry["env_kwargs"]
+    assert project.wrappers == ts.env_wrappers(entry.get("env_wrapper"))
+    assert project.hyperparams["learning_rate"] == float(entry["learning_rate"])
+    plain = {**shipped["env_kwargs"], "trajectory": "random", "randomize": True, "sensor_noise": True}
+    for name, setup in found.items():
+        if name != "sb3_sac_project":
+            assert setup.env_kwargs == plain and setup.wrappers == (), name
+    assert found["sb3_sac_shipped"].hyperparams["gradient_steps"] == shipped["hyperparams"]["gradient_steps"]
+    assert found["sb3_sac_ratio_threads"].threads is None and found["sb3_sac_ratio_1thread"].threads == 1
+    assert ts.Setup.from_plain(json.loads(json.dumps(ts.dataclasses.asdict(project)))) == project
+
+
+def test_residual_setup_is_replayed_as_trained():
+    """AgentPolicy gets the wrappers' baseline, scale, action repeat and observation entries."""
+    ts = _module()
+    setup = ts.Setup("r", "sb3", "sac", "residual", {}, {"trajectory": "random"},
+                     ((ts.RESIDUAL_WRAPPER, {"baseline": "conservative", "residual_scale": [1.0, 0.0],
+                                             "action_repeat": 10}),
+                      (ts.OBSERVATION_SUBSET, {"keys": ["reference_velocity"]})))
+    policy = ts.agent_policy(setup, model=None, direction="positive")
+    assert (policy.residual, policy.action_repeat, list(policy.residual_scale)) == ("conservative", 10, [1.0, 0.0])
+    assert policy.observation_keys == ["reference_velocity"]
+    odd = ts.Setup("o", "sb3", "sac", "odd", {}, {}, (("gymnasium.wrappers.ClipAction", {}),))
+    with pytest.raises(ValueError, match="no evaluation replay for the wrapper gymnasium.wrappers.ClipAction"):
+        ts.agent_policy(odd, model=None, direction="positive")
+
+
 @pytest.mark.slow
 def test_one_setup_end_to_end(tmp_path):
     budget = 20
-    command = [sys.executable, str(SCRIPT), "--setups", "sb3_sac_yaml", "--budget-s", str(budget),
+    command = [sys.executable, str(SCRIPT), "--setups", "sb3_sac_shipped", "--budget-s", str(budget),
                "--eval-every", "1000", "--eval-min-s", "0", "--eval-seeds", "1", "--final-seeds", "0",
                "--cases", "thesis_quintic/nominal", "--overhead-steps", "200", "--out", str(tmp_path)]
     done = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=900)
@@ -83,13 +120,13 @@ def test_one_setup_end_to_end(tmp_path):
     assert set(report["vec_env_overhead"]) == {"bare_env", "dummy_1", "dummy_8", "dummy_16", "subproc_2"}
     (row,) = report["setups"]
     assert "error" not in row, row
-    assert row["setup"] == "sb3_sac_yaml" and row["reached"] in (True, False)
-    yaml_values = _module()._yaml("sac", report["env_id"])
-    assert row["hyperparams"]["gradient_steps"] == yaml_values["gradient_steps"] and row["torch_threads"] == 1
+    assert row["setup"] == "sb3_sac_shipped" and row["reached"] in (True, False)
+    shipped = _module().shipped_sac(report["env_id"])["hyperparams"]
+    assert row["hyperparams"] == shipped and row["torch_threads"] == 1
     steps = [e["timesteps"] for e in row["evaluations"]]
     assert steps == sorted(steps) and steps[0] >= 1000 and steps[-1] == row["timesteps"]
     assert all(math.isfinite(e["ratio"]) and e["ratio"] > 0 for e in row["evaluations"])
     if not row["reached"]:  # the budget stopped it: training time is measured without the evaluations
         assert row["train_s"] >= budget
     assert row["final_validation"] is None
-    assert "sb3_sac_yaml" in (tmp_path / "training_speed.md").read_text()
+    assert "sb3_sac_shipped" in (tmp_path / "training_speed.md").read_text()
