@@ -324,7 +324,10 @@ def suite_ratio(policy: Any, suite: bm.Suite, reference: Mapping[str, list[dict]
         if [e["seed"] for e in ours] != [e["seed"] for e in ref]:
             raise ValueError(f"case {case.name}: the reference was run on other seeds")
         pairs.append(([e[key] for e in ours], [e[key] for e in ref]))
-    ratio = bm.ratio_geomean(pairs, BOOTSTRAP_RESAMPLES)
+    if all(np.isfinite(v).all() and min(v) > 0 for values in pairs for v in values):
+        ratio = bm.ratio_geomean(pairs, BOOTSTRAP_RESAMPLES)
+    else:  # an episode that ends before its evaluation window has no error to compare: no ratio
+        ratio = {"mean": math.inf, "ci95": [math.inf, math.inf]}
     return {
         "ratio": ratio["mean"],
         "ratio_ci95": ratio["ci95"],

@@ -42,6 +42,19 @@ def test_ratio_to_the_conservative_reference():
     assert fast["terminated_episodes"] == 0
 
 
+def test_episode_without_window_gives_no_ratio(monkeypatch):
+    """An episode that terminates before its evaluation window reports rms 0: no ratio, not a log error."""
+    ts = _module()
+    sample = ts.sample_suite("positive", ["thesis_quintic/nominal"], 1)
+    case = sample.cases[0].name
+    seed = sample.cases[0].seeds[0]
+    episode = {"seed": seed, "rms_velocity_error_mm_s": 0.0, "terminated": 1.0}
+    monkeypatch.setattr(ts.bm, "run_suite", lambda *a, **k: {"policies": {"agent": {"cases": {
+        case: {"episodes": [episode]}}}}})
+    result = ts.suite_ratio(object(), sample, {case: [{"seed": seed, "rms_velocity_error_mm_s": 15.8}]})
+    assert result["ratio"] == math.inf and result["terminated_episodes"] == 1
+
+
 def test_unknown_case_and_setup_are_refused(capsys, tmp_path):
     ts = _module()
     with pytest.raises(SystemExit) as exc:
