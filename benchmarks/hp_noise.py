@@ -54,7 +54,7 @@ HIGH_MODE_MM_S = 10.0
 ONSET_RMS_MM_S = 15.0
 """Onset of the cycle: the first cruise sample whose trailing 50 ms rms error exceeds this."""
 ONSET_WINDOW = 50
-SPECTRUM_S = 1.0
+FFT_WINDOW_S = 1.0
 """Length of the stretch the spectra are taken over (1 Hz resolution)."""
 CRUISE_M_S = tr.CRUISE_SPEED_M_S
 LATE_CRUISE_S = 1.0
@@ -305,12 +305,12 @@ def part_compare(n_seeds: int, plots: bool) -> None:
               f"{cells[0][3]:.2f} / {cells[1][3]:.2f}")
     t_on = onset_s(high)
     start = t_on + 0.3
-    print(f"\nhigh-mode onset {t_on:.3f} s; spectra over {start:.2f}-{start + SPECTRUM_S:.2f} s (both seeds, 1 Hz bins)")
+    print(f"\nhigh-mode onset {t_on:.3f} s; spectra over {start:.2f}-{start + FFT_WINDOW_S:.2f} s (both seeds, 1 Hz bins)")
     print("seed    | signal         | f_peak Hz | power within +-2 Hz | at 2 f_peak | at 3 f_peak | flatness 2-200 Hz | "
           "kurtosis")
     specs = {}
     for s, run in ((s_lo, low), (s_hi, high)):
-        m = (run["t"] >= start) & (run["t"] < start + SPECTRUM_S)
+        m = (run["t"] >= start) & (run["t"] < start + FFT_WINDOW_S)
         for label, sig in (("velocity error", err_mm_s(run)[m]), ("servo command", run["cmd_rpm"][m])):
             sp = spectrum(sig)
             specs[(s, label)] = sp
@@ -328,12 +328,12 @@ def part_compare(n_seeds: int, plots: bool) -> None:
           f"(first harmonic {1e3 * abs(h_v):.0f} mm/s); estimate {1e3 * vm.min():.0f}..{1e3 * vm.max():.0f} mm/s; "
           f"estimate / true: gain {abs(ratio):.2f}, lag {-math.degrees(np.angle(ratio)):.0f} deg "
           f"({-np.angle(ratio) / (2 * np.pi * f0) * 1e3:.1f} ms)")
-    m = (high["t"] >= start) & (high["t"] < start + SPECTRUM_S)
+    m = (high["t"] >= start) & (high["t"] < start + FFT_WINDOW_S)
     acc = np.diff(high["v"][m]) / CONTROL_PERIOD_S
-    print(f"true acceleration over {start:.2f}-{start + SPECTRUM_S:.2f} s: |a| 99th percentile "
+    print(f"true acceleration over {start:.2f}-{start + FFT_WINDOW_S:.2f} s: |a| 99th percentile "
           f"{np.percentile(np.abs(acc), 99):.1f} m/s^2 (high mode) vs the SA2 integral slew k2 delta = "
           f"{cfg.k2 * cfg.delta_m_s2:.1f} m/s^2")
-    ml = (low["t"] >= start) & (low["t"] < start + SPECTRUM_S)
+    ml = (low["t"] >= start) & (low["t"] < start + FFT_WINDOW_S)
     acc_lo = np.diff(low["v"][ml]) / CONTROL_PERIOD_S
     print(f"low mode over the same stretch: |a| 99th percentile {np.percentile(np.abs(acc_lo), 99):.2f} m/s^2, "
           f"rms {rms(acc_lo):.2f} m/s^2; velocity error rms {rms(err_mm_s(low)[ml]):.2f} mm/s, estimate error rms "
@@ -612,7 +612,7 @@ def _plot_compare(low: dict, high: dict, s_lo: int, s_hi: int, start: float, spe
             ax[2].semilogy(sp["f"], sp["p"], "C0" if s == s_lo else "C3", lw=0.8, label=f"seed {s}")
     ax[2].set_xlim(0, 150)
     ax[2].set_ylim(bottom=1e-1)
-    ax[2].set_xlabel(f"frequency [Hz] (velocity error, {start:.2f}-{start + SPECTRUM_S:.2f} s)")
+    ax[2].set_xlabel(f"frequency [Hz] (velocity error, {start:.2f}-{start + FFT_WINDOW_S:.2f} s)")
     ax[2].set_ylabel("power")
     ax[2].legend(fontsize=7)
     for a in ax:
