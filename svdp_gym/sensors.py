@@ -8,11 +8,13 @@ gain delta, so both are chosen here:
 
 * ``delta_m_s2 = 2.0``: eq. (8.5) converges in finite time for delta > |x''|max. The
   quintic reference peaks at 0.44 m/s^2; the closed loop adds its 8 Hz resonance on top,
-  so delta is ~4.5x the reference peak. Larger delta only adds chatter: the explicit-Euler
+  so delta is ~4.5x the reference peak. Larger delta adds chatter: the explicit-Euler
   SA2 at 1 ms chatters by about 0.7 mm/s rms per m/s^2 of delta even without noise
   (1.4 mm/s at delta = 2, 7 mm/s at delta = 10), which would leave no room for the 5.8 mm/s
   budget. During the ramp's velocity steps the estimate is slew-limited (z moves at
-  1.1 delta) and lags for some tens of ms, as a real SA2 would.
+  1.1 delta) and lags for some tens of ms, as a real SA2 would. That slew-rate lag is what
+  makes the high-performance loops bistable under noise at delta = 2 (a 13-28 Hz limit
+  cycle; delta >= 4 removes it on the thesis quintic): docs/hp_noise.md.
 * the position noise std ``SA2_CALIBRATED_NOISE_STD_M``: chosen with
   :func:`calibrate_noise_std` so that SA2, fed the positive quintic reference position plus
   Gaussian noise, has 5.8 mm/s rms velocity error.
