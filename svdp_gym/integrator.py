@@ -80,14 +80,16 @@ IMPLICIT_STATES = np.array([X_POS, X_VEL, X_PP, X_PR, X_PPP, X_PRP, X_QP1, X_QR1
 """The states the W-method integrates; the rest (servo, spools) follow :func:`exact_states`."""
 N_IMPLICIT = IMPLICIT_STATES.shape[0]
 
-ABSOLUTE_TOLERANCE = np.array([1e-5, 1e-4, 2e3, 2e3, 2e3, 2e3, 3e-7, 3e-7, 3e-7, 3e-7])
+ABSOLUTE_TOLERANCE = np.array([3e-6, 3e-5, 7e2, 7e2, 7e2, 7e2, 1e-7, 1e-7, 1e-7, 1e-7])
 """Local error bound per implicit state, in its unit (m, m/s, Pa, Pa, Pa, Pa, m^3/s x 4).
 
-0.02 bar on every pressure, the pump-side volumes included: their pressure hangs on the
-balance of the pump flow and the spring check valve's lagged flow through a volume of 0.1 l,
-so a flow error of 1e-5 m^3/s moves it by about 2 bar per millisecond near 1 bar. The lagged
-flows are held to 3e-7 m^3/s for that reason."""
-RELATIVE_TOLERANCE = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1e-3, 1e-3, 1e-3, 1e-3])
+7 mbar on every pressure, the pump-side volumes included: their pressure hangs on the balance
+of the pump flow and the spring check valve's lagged flow through a volume of 0.1 l, so a flow
+error of 1e-5 m^3/s moves it by about 2 bar per millisecond near 1 bar, and the chambers'
+pressure level integrates every flow error (its pole is at 0.03-0.2 rad/s, chapter 5). The
+lagged flows are held to 1e-7 m^3/s for that reason. With bounds three times as loose,
+bang-bang inputs of some seeds ended 0.2 bar off in p_r (docs/model.md, section 6.2)."""
+RELATIVE_TOLERANCE = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 3e-4, 3e-4, 3e-4, 3e-4])
 """Relative part of the bound (of the larger of |x| before and after the step)."""
 
 MAX_JACOBIAN_AGE = 2

@@ -87,24 +87,19 @@ def run_plant(name):
     return plant, np.array(states)
 
 
-LEDGER_BOUND = {"bang_bang_1ms": 2e-3}
-"""Residual bound per run, as a share of the pump energy; 1e-3 (0.1 %) where not listed."""
-
-
 @pytest.mark.parametrize("name", list(RUNS))
 def test_ledger_closes(name):
-    # Measured residual of the hydraulic ledger / pump energy: b4_case1 1.9e-6, bang_bang_5ms_valve
-    # 1.7e-4, bang_bang_1ms 8.6e-4 (the pumps deliver only 173 J in that second, most of it
-    # shuttling in and out of compression), top_stop_relief -1.3e-7, rod_valve_and_relief 1.0e-6,
-    # tank_at_2_bar -1.4e-5, mass_derivative_term 2.6e-6; the mechanical one / its gross terms
-    # 2.5e-5 at most. The residual is the integration error: in bang_bang_1ms it falls to 2e-5
-    # with steps of at most 0.25 ms.
+    # Measured residual of the hydraulic ledger / pump energy: b4_case1 1.1e-6, bang_bang_5ms_valve
+    # 5.9e-5, bang_bang_1ms 3.9e-4 (the pumps deliver only 173 J in that second, most of it
+    # shuttling in and out of compression), top_stop_relief -5.1e-7, rod_valve_and_relief 2.3e-7,
+    # tank_at_2_bar -8.2e-5, mass_derivative_term -3.7e-7; the mechanical one / its gross terms
+    # 1.4e-5 at most. The residual is the integration error. Bound 0.1 %.
     plant, _ = run_plant(name)
     energy = dict(zip(pl.ENERGY_NAMES, plant.energy_j.tolist()))
     hydraulic, mechanical = residuals(energy)
     pump = energy["pump_hydraulic_energy_j"]
     assert pump > 50.0  # every run does real work
-    assert abs(hydraulic) < LEDGER_BOUND.get(name, 1e-3) * pump, (hydraulic, energy)
+    assert abs(hydraulic) < 1e-3 * pump, (hydraulic, energy)
     gross = abs(energy["piston_work_j"]) + sum(abs(energy[k]) for k in MECHANICAL_SINKS)
     assert abs(mechanical) < 1e-3 * gross, (mechanical, energy)
     for key in LOSSES:
@@ -216,7 +211,7 @@ def test_episode_metrics_report_the_whole_ledger(env_id, valve):
     assert pump > 100.0
     # Measured (feed-forward policy): residuals below 1e-7 of the pump energy (2246 J positive,
     # 2527 J negative); spring check valves 19.2 / 35.0 %, suction valves 1.0 / 0.1 %, leakage
-    # 0.2 / 0.4 %, proportional valve 0 / 3.2 %, friction 52 / 87 %, potential +28 / -26 %.
+    # 0.2 / 0.4 %, proportional valve 0 / 3.1 %, friction 52 / 87 %, potential +28 / -26 %.
     assert abs(hydraulic) < 1e-3 * pump
     assert abs(mechanical) < 1e-3 * pump
     # The terms the metrics used to leave out are a fifth to a third of the pump energy here.

@@ -79,8 +79,8 @@ def case2(model):
 @pytest.mark.slow
 @pytest.mark.parametrize("case", ["case1", "case2"])
 def test_step_tests_match_reference(case, request):
-    # Measured rms differences (velocity in % of peak / p_p / p_r): case 1 0.0019 % / 0.0008 /
-    # 0.0014 bar, case 2 0.0025 % / 0.0020 / 0.0039 bar (the ROS2 integrator before: 0.211 % /
+    # Measured rms differences (velocity in % of peak / p_p / p_r): case 1 0.0019 % / 0.0020 /
+    # 0.0039 bar, case 2 0.0017 % / 0.0004 / 0.0006 bar (the ROS2 integrator before: 0.211 % /
     # 0.048 / 0.048 and 0.173 % / 0.023 / 0.021). Bounds 0.01 % and 0.01 bar (2.5x and more);
     # appendix B.4 asks for 1 % and 0.2 bar.
     run = request.getfixturevalue(case)
@@ -223,7 +223,7 @@ SUCTION_DROP_PA = (D_P * W_MAX / P.check_valve_gain) ** 2
 
 @pytest.mark.parametrize("seed", [0, 1, 2, 3])
 def test_no_pressure_far_below_tank_under_random_inputs(model, seed):
-    # Measured minima over seeds 0-3 (pump-side volumes): -0.121, -0.112, -0.107, -0.108 bar;
+    # Measured minima over seeds 0-3 (pump-side volumes): -0.121, -0.110, -0.107, -0.108 bar;
     # chambers stay above +0.65 bar. The servo overshoots its reference (zeta 0.35: peaks of
     # 3700-4500 rpm), so a suction valve passes more than D_p * 3000 rpm; the bound is its drop
     # at the run's peak servo speed (0.17-0.26 bar; the minima reach 0.43-0.62 of it).
@@ -257,7 +257,7 @@ BALANCE_TERMS = {
 BALANCE_PRESSURE = {"piston_chamber": (pl.X_PP, pl.A_BP), "rod_chamber": (pl.X_PR, pl.A_BR),
                     "piston_pump_volume": (pl.X_PPP, pl.A_BPP), "rod_pump_volume": (pl.X_PRP, pl.A_BRP)}
 BALANCE_DT_S = 5e-5
-BALANCE_RTOL = 1e-4
+BALANCE_RTOL = 5e-6
 
 
 def run_for_balance(model):
@@ -314,10 +314,10 @@ def continuity_terms(states, alg, volume_name):
 
 @pytest.mark.parametrize("volume_name", list(BALANCE_TERMS))
 def test_mass_conservation_per_control_volume(balance_run, volume_name):
-    # Measured residual / gross flow (sum of |terms|): 3.0e-5 (piston chamber: the check valve
-    # from V_pP opens within single 50 us steps), 4.6e-8 (rod chamber), 2.2e-5 and 9.2e-8 (pump
-    # volumes). Tolerance 1e-4 of the gross flow (3x the largest); the smallest term it must see,
-    # the rod-side leakage (5.3e-6 m^3), is 20x that. The rod-side check valve barely conducts in
+    # Measured residual / gross flow (sum of |terms|): 1.5e-6 (piston chamber: the check valve
+    # from V_pP opens within single 50 us steps), 5.3e-8 (rod chamber), 6.1e-7 and 7.3e-8 (pump
+    # volumes). Tolerance 5e-6 of the gross flow (3x the largest); the smallest term it must see,
+    # the rod-side leakage (5.3e-6 m^3), is 400x that. The rod-side check valve barely conducts in
     # this run (2e-9 m^3) and is below what the check resolves.
     states, alg = balance_run
     stored, flows, displacement = continuity_terms(states, alg, volume_name)
@@ -685,8 +685,8 @@ def test_state_written_between_steps_is_not_stepped_from_the_cache():
 
 def test_pump_volume_choice_barely_matters(model):
     # Case 1 with V_pP = V_rP = 0.05 l vs 0.2 l (default 0.1 l). Measured: velocity rms
-    # difference 0.0032 % of peak, chamber pressures 0.0069 / 0.0139 bar rms.
-    # Bounds: 0.1 % on velocity (30x), 0.05 bar rms on the pressures (3.6x).
+    # difference 0.0006 % of peak, chamber pressures 0.0015 / 0.0030 bar rms.
+    # Bounds: 0.003 % on velocity (5x), 0.01 bar rms on the pressures (3.3x).
     segments = step_test_segments(2250.0, 2.0)
     inputs = inputs_of(segments)
     x0 = pl.rest_state(0.75, model)
@@ -698,10 +698,10 @@ def test_pump_volume_choice_barely_matters(model):
     assert np.all(np.isfinite(small)) and np.all(np.isfinite(large))
     peak = np.max(np.abs(large[:, pl.X_VEL]))
     velocity = rms(small[:, pl.X_VEL] - large[:, pl.X_VEL]) / peak
-    assert velocity < 0.001, f"{100 * velocity:.3f} %"
+    assert velocity < 3e-5, f"{100 * velocity:.4f} %"
     for index in (pl.X_PP, pl.X_PR):
         difference = rms(small[:, index] - large[:, index]) / BAR
-        assert difference < 0.05, f"{pl.STATE_NAMES[index]}: {difference:.4f} bar"
+        assert difference < 0.01, f"{pl.STATE_NAMES[index]}: {difference:.4f} bar"
 
 
 # --- 12. the model declarations ---------------------------------------------------------------

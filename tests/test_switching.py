@@ -54,12 +54,12 @@ def rms(a) -> float:
 # --- 1. accuracy against Radau -----------------------------------------------------------------
 
 # Measured (seed 0, 1 s from rest at 375 mm; velocity % of peak / p_p / p_r / p_pP / p_rP in bar
-# rms): 1 ms shut 0.114 / 0.020 / 0.036 / 0.172 / 0.075, 1 ms toggled 0.193 / 0.023 / 0.041 /
-# 0.104 / 0.070, 5 ms shut 0.070 / 0.038 / 0.062 / 0.196 / 0.126, 5 ms toggled 0.183 / 0.060 /
-# 0.087 / 0.077 / 0.128, 20 ms toggled 0.161 / 0.071 / 0.109 / 0.035 / 0.093. The ROS2
-# integrator before gave up to 1.52 % / 0.60 / 0.95 / 0.60 / 0.53 on the same table
-# (benchmarks/switching_accuracy.py). Bounds: appendix B.4's 1 % and 0.2 bar, 0.3 bar on the
-# pump side (1.5x the largest measured).
+# rms): 1 ms shut 0.111 / 0.015 / 0.026 / 0.061 / 0.033, 1 ms toggled 0.148 / 0.020 / 0.029 /
+# 0.040 / 0.062, 5 ms shut 0.025 / 0.013 / 0.020 / 0.098 / 0.059, 5 ms toggled 0.065 / 0.019 /
+# 0.026 / 0.049 / 0.058, 20 ms toggled 0.054 / 0.024 / 0.037 / 0.020 / 0.021; seeds 1 and 2 at
+# 1-10 ms stay within 0.6 of the bounds. The ROS2 integrator before gave up to 1.52 % / 0.60 /
+# 0.95 / 0.60 / 0.53 on the same table (benchmarks/switching_accuracy.py). Bounds: appendix
+# B.4's 1 % and 0.2 bar, and 0.3 bar on the pump side.
 SWITCHING_CASES = [(1, False), (1, True), (5, False), (5, True), (20, True)]
 
 
@@ -79,9 +79,9 @@ def test_switching_inputs_match_reference(model, period_ms, valve):
         error_bar = rms(fast[:, index] - ref[:, index]) / BAR
         assert error_bar < bound_bar, f"{pl.STATE_NAMES[index]} rms error {error_bar:.3f} bar"
     # Both dip below tank where a suction valve feeds its pump (servo overshoot past 3000 rpm);
-    # measured minima fast / Radau -0.154 / -0.153 bar (1 ms) to -0.190 / -0.189 bar (5 ms), the
-    # largest difference 0.010 bar (20 ms toggled).
-    assert abs(fast[:, pl.X_PP:pl.X_PRP + 1].min() - ref[:, pl.X_PP:pl.X_PRP + 1].min()) < 0.02 * BAR
+    # measured minima fast / Radau -0.152 / -0.153 bar (1 ms) to -0.189 / -0.189 bar (5 ms), the
+    # largest difference 0.001 bar. Bound 0.005 bar.
+    assert abs(fast[:, pl.X_PP:pl.X_PRP + 1].min() - ref[:, pl.X_PP:pl.X_PRP + 1].min()) < 0.005 * BAR
 
 
 def slam(model, direction):
@@ -102,8 +102,9 @@ def rebound(states, direction, window=50):
 @pytest.mark.slow
 @pytest.mark.parametrize("direction", [+1, -1])
 def test_end_stop_rebound_matches_reference(model, direction):
-    # Measured: top stop 63.52 mm/s against Radau's 63.47 (+0.07 %), bottom 32.07 against 31.97
-    # mm/s (+0.3 %); the ROS2 integrator before gave 49.9 and 20.6 mm/s (-21 % and -36 %).
+    # Measured: top stop 63.54 mm/s against Radau's 63.47 (+0.1 %), bottom 31.98 against 31.97
+    # mm/s (+0.03 %); the ROS2 integrator before gave 49.9 and 20.6 mm/s (-21 % and -36 %).
+    # Bound: 5 %.
     x0, segments = slam(model, direction)
     fast = pl.simulate(x0, inputs_of(segments), model)
     _, ref = analysis.reference_open_loop(x0, segments, model)
@@ -123,7 +124,7 @@ def test_end_stop_rebound_matches_reference(model, direction):
 @pytest.mark.parametrize("valve", [False, True])
 @pytest.mark.parametrize("seed", [1, 2])
 def test_pressures_stay_above_vacuum_under_bang_bang(model, period_ms, valve, seed):
-    # Measured minimum over these 16 runs of 2 s: -0.191 bar (the ROS2 integrator before: -0.742).
+    # Measured minimum over these 16 runs of 2 s: -0.190 bar (the ROS2 integrator before: -0.742).
     # Bound: absolute vacuum, and -0.3 bar (the Radau minimum of the accuracy runs, -0.189 bar,
     # plus 0.11 bar).
     segments = bang_bang_segments(period_ms, valve, seed, duration_s=2.0)
@@ -164,7 +165,7 @@ def bang_bang_5ms_actions(rng, n):
 def test_env_pressures_stay_above_vacuum(env_id, actions):
     # 5 ms bang-bang actions took the pump-side volumes of the ROS2 integrator before to -0.84 bar
     # (seed 2, positive id; -1.02 bar in other runs), near absolute vacuum. Measured now: -0.190
-    # / -0.190 bar (bang-bang, positive / negative id), -0.072 bar (uniform actions).
+    # / -0.189 bar (bang-bang, positive / negative id), -0.072 bar (uniform actions).
     lowest = env_lowest_pressure(env_id, actions, seed=2)
     assert lowest > VACUUM_PA
     assert lowest > -0.3 * BAR, f"{lowest / BAR:.3f} bar"
