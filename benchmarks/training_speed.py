@@ -14,10 +14,11 @@ the last evaluation) the deterministic policy runs on a fixed sample of the vali
 as training time. Its aggregate is the geometric mean over the sample's cases of its rms
 velocity error over the conservative baseline's on the same seeds
 (:func:`svdp_gym.benchmark.ratio_geomean`); the conservative figures are computed once. A
-set-up *reaches* the conservative aggregate at the first evaluation with a ratio below 1 and
-no terminated episode, and stops there, or at ``--budget-s`` seconds of training. Its last
-policy then runs on every validation case of the id (``--final-seeds`` seeds per stochastic
-case): the final validation ratio.
+set-up *reaches* the conservative aggregate at the first evaluation with a ratio below 1
+(``--target``) and no terminated episode, and stops there, or at ``--budget-s`` seconds of
+training (``--eval-at-start`` evaluates the untrained policy too). Its last policy then runs
+on every validation case of the id (``--final-seeds`` seeds per stochastic case): the final
+validation ratio.
 
 Set-ups (``--setups``; each runs in its own process, one after the other; the hyperparameter
 files are read once, at the start, so that an edit during a run cannot split it):
@@ -357,13 +358,16 @@ def build_model(setup: Setup, env, seed: int):
     raise ValueError(f"setup.library must be 'sb3' or 'sbx', got {setup.library!r}")
 
 
-def _stop_callback(evaluate, eval_every: int, eval_min_s: float, budget_s: float, on_policy: bool):
+def _stop_callback(evaluate, eval_every: int, eval_min_s: float, budget_s: float, on_policy: bool,
+                   at_start: bool = False, target: float = 1.0):
     """An SB3 callback: evaluate every ``eval_every`` agent steps (and no sooner than
-    ``eval_min_s`` training seconds after the last evaluation), stop below ratio 1 or at the budget.
+    ``eval_min_s`` training seconds after the last evaluation), stop below ratio ``target``
+    (without a terminated episode) or at the budget.
 
     Training time is wall time since the start of ``learn`` minus the evaluations. An
     on-policy learner is evaluated at the start of a rollout (its policy has just been
-    updated); an off-policy one after any env step.
+    updated); an off-policy one after any env step. ``at_start``: evaluate the untrained
+    policy too (at 0 steps; it may reach there, e.g. a residual on the reference itself).
     """
     from stable_baselines3.common.callbacks import BaseCallback
 
@@ -385,6 +389,8 @@ def _stop_callback(evaluate, eval_every: int, eval_min_s: float, budget_s: float
 
         def _on_training_start(self) -> None:
             self.t0 = time.perf_counter()
+            if at_start:
+                self.evaluate_now()
 
         def evaluate_now(self) -> dict[str, Any]:
             train_s = self.train_s()
@@ -397,7 +403,7 @@ def _stop_callback(evaluate, eval_every: int, eval_min_s: float, budget_s: float
             self.evaluations.append(result)
             print(f"  {self.num_timesteps:>8d} steps {train_s:7.1f} s: ratio {result['ratio']:.3f}, "
                   f"{result['terminated_episodes']} terminated, eval {result['eval_s']:.1f} s", flush=True)
-            if self.reached is None and result["ratio"] < 1.0 and result["terminated_episodes"] == 0:
+            if self.reached is None and result["ratio"] < target and result["terminated_episodes"] == 0:
                 self.reached = result
                 self.stop = True
             return result
@@ -457,7 +463,8 @@ def run_setup(setup: Setup, plan: Mapping[str, Any]) -> dict[str, Any]:
     t_build = time.perf_counter()
     model = build_model(setup, env, plan["seed"])
     build_s = time.perf_counter() - t_build
-    callback = _stop_callback(evaluate, plan["eval_every"], plan["eval_min_s"], plan["budget_s"], setup.on_policy)
+    callback = _stop_callback(evaluate, plan["eval_every"], plan["eval_min_s"], plan["budget_s"], setup.on_policy,
+                              plan.get("eval_at_start", False), plan.get("target", 1.0))
     model.learn(10**9, callback=callback, progress_bar=False)
     train_s = callback.train_s()
     steps = int(model.num_timesteps)
@@ -570,7 +577,8 @@ def make_plan(args: argparse.Namespace, with_reference: bool = True) -> dict[str
         print(f"conservative reference: {time.perf_counter() - t0:.1f} s", flush=True)
     return {"env_id": env_id, "env_kwargs": plain_env_kwargs(env_id), "cases": [c.name for c in sample.cases],
             "eval_seeds": args.eval_seeds, "final_seeds": args.final_seeds, "eval_every": args.eval_every,
-            "eval_min_s": args.eval_min_s,
+            "eval_min_s": args.eval_min_s, "eval_at_start": args.eval_at_start,
+            "target": args.target,
             "budget_s": args.budget_s, "seed": args.seed, "reference": reference}
 
 
@@ -648,7 +656,7 @@ def markdown(report: Mapping[str, Any]) -> str:
                       if final else "-"),
         })
     lines = [] if not rows else [format_table(rows, [("setup", "set-up"), ("what", "configuration"), ("sps", "agent steps/s while learning"),
-                                 ("reach", "to reach ratio < 1 (steps, training s)"), ("steps", "steps trained"),
+                                 ("reach", f"to reach ratio < {report.get('target', 1.0):g} (steps, training s)"), ("steps", "steps trained"),
                                  ("sample", "last sample ratio"), ("final", "final validation ratio [95 %]")],
                           floatfmt={"sps": ".0f", "sample": ".3f"})]
     overhead = report.get("vec_env_overhead")
@@ -668,6 +676,9 @@ def parser() -> argparse.ArgumentParser:
                         "vector-env overhead)")
     p.add_argument("--budget-s", type=float, default=300.0, help="training seconds per set-up (default 300)")
     p.add_argument("--eval-every", type=int, default=2500, help="agent steps between evaluations (default 2500)")
+    p.add_argument("--target", type=float, default=1.0,
+                   help="stop below this ratio to the conservative baseline (default 1: its aggregate)")
+    p.add_argument("--eval-at-start", action="store_true", help="evaluate the untrained policy too (at 0 steps)")
     p.add_argument("--eval-min-s", type=float, default=15.0,
                    help="training seconds at least between two evaluations, which bounds their number for the "
                         "fast set-ups (default 15)")
@@ -704,8 +715,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if unknown:
         parser().error(f"unknown set-up(s) {', '.join(unknown)}; choose from {', '.join(available)}")
     if (args.budget_s <= 0 or args.eval_every < 1 or args.eval_seeds < 1 or args.final_seeds < 0
-            or args.overhead_steps < 0 or args.eval_min_s < 0 or args.overhead_repeats < 1):
-        parser().error("--budget-s must be > 0, --eval-every, --eval-seeds and --overhead-repeats >= 1, "
+            or args.overhead_steps < 0 or args.eval_min_s < 0 or args.overhead_repeats < 1 or not args.target > 0):
+        parser().error("--budget-s and --target must be > 0, --eval-every, --eval-seeds and --overhead-repeats >= 1, "
                        "--final-seeds, --eval-min-s and --overhead-steps >= 0")
     try:
         sample_suite(ENV_IDS[env_id], args.cases or DEFAULT_CASES[ENV_IDS[env_id]], 1)
@@ -733,7 +744,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         row["load_average_after"] = [round(x, 2) for x in os.getloadavg()]
         rows.append(row)
     report.update({k: plan[k] for k in ("env_id", "env_kwargs", "cases", "eval_seeds", "final_seeds",
-                                        "eval_every", "eval_min_s", "budget_s", "seed")})
+                                        "eval_every", "eval_min_s", "eval_at_start", "target", "budget_s", "seed")})
     report.update(setups=rows, machine_end=machine_state(), total_wall_s=round(time.perf_counter() - t0, 1))
     (out / "training_speed.json").write_text(json.dumps(report, indent=1, allow_nan=True) + "\n")
     table = markdown(report)
