@@ -84,11 +84,9 @@ def test_both_hyperparameter_schemas_resolve(tmp_path, monkeypatch):
 
 def test_setups_follow_the_files():
     """The project set-up is sac.yaml in full; the plain ones share the shipped agent's env."""
-    import yaml
-
     ts = _module()
     env_id = ts.ENV_ID_OF["positive"]
-    entry = yaml.safe_load((ts.HYPERPARAMS_DIR / "sac.yaml").read_text())[env_id]
+    entry = ts.hyperparams_entry("sac", env_id)
     shipped = json.loads((ts.SHIPPED_DIR / "sac_SvDP-Positive-v0.json").read_text())
     found = ts.setups(env_id)
     project = found["sb3_sac_project"]
