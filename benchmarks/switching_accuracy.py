@@ -138,7 +138,8 @@ def main() -> None:
                       and max(c["p_piston_bar"], c["p_rod_bar"]) < BOUNDS["chamber_bar"]
                       and max(c["p_piston_pump_bar"], c["p_rod_pump_bar"]) < BOUNDS["pump_side_bar"]
                       and c["min_pressure_fast_bar"] > -model.params.atmospheric_pressure_pa / BAR)
-            print(f"{period_ms:>5} {'toggle' if valve else 'shut':>6} {c['velocity_pct']:>7.3f} {c['p_piston_bar']:>8.3f}"
+            print(f"{period_ms:>5} {'toggle' if valve else 'shut':>6} {c['velocity_pct']:>7.3f}"
+                  f" {c['p_piston_bar']:>8.3f}"
                   f" {c['p_rod_bar']:>8.3f} {c['p_piston_pump_bar']:>9.3f} {c['p_rod_pump_bar']:>9.3f}"
                   f" {c['min_pressure_fast_bar']:>9.3f} {c['min_pressure_ref_bar']:>8.3f}"
                   f" {'yes' if within else 'NO':>7} {seconds:>6.0f}", flush=True)

@@ -495,9 +495,10 @@ Entry 8 is the fluid's power on the piston, (A_p p_p - A_r p_r) v; 9 the frictio
 (>= 0); 10 the power into the end stops, -F_stop v. With the storage rates of
 :func:`storage_into` they balance at every state (eq. 2.1, 2.5-2.8 multiplied by v and by the
 pressures): power[0] = sum(power[1:9]) + d(compression)/dt and
-power[8] = power[9] + power[10] + F_g v + M_eq v dv/dt. The lagged flows Q_p1, Q_p4 (eq. 2.10,
-2.14) may still run briefly after their valve closed, so the relief and spring check-valve
-entries can dip below 0 for a few milliseconds."""
+power[8] = power[9] + power[10] + F_g v + M_eq v dv/dt (+ 1/2 M_eq' v^3 weighted by
+``mass_derivative_term``). The lagged flow Q_p4 (eq. 2.14) may still run after its
+valve closed, while V_pP is below tank, so the spring check-valve entry can dip below 0 (by
+0.6 W at the lowest under bang-bang inputs)."""
 N_POWER = len(POWER_NAMES)
 
 

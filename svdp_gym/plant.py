@@ -163,7 +163,8 @@ class SvdpPlant:
         self.workspace.reset()
         return self.state.copy()
 
-    def step(self, servo_speed_ref_rad_s: float, spool_piston: float, spool_rod: float = 0.0) -> tuple[bool, StepClipping]:
+    def step(self, servo_speed_ref_rad_s: float, spool_piston: float,
+             spool_rod: float = 0.0) -> tuple[bool, StepClipping]:
         """Advance 1 ms. Returns (state finite, clipping). The state is updated in place."""
         limit = self.model.params.servo_speed_limit_rad_s
         for name, value in (("servo_speed_ref_rad_s", servo_speed_ref_rad_s), ("spool_piston", spool_piston),

@@ -30,8 +30,9 @@ HYDRAULIC_SINKS = ("valve_throttled_energy_j", "relief_throttled_energy_j", "spr
 MECHANICAL_SINKS = ("friction_energy_j", "end_stop_energy_j", "potential_energy_j", "kinetic_energy_j")
 LOSSES = ("valve_throttled_energy_j", "check_valve_energy_j", "suction_valve_energy_j", "leakage_energy_j",
           "friction_energy_j")
-"""Terms that can only dissipate (the lagged relief and spring check-valve flows can run
-briefly against their pressure drop, see svdp_gym.model.POWER_NAMES)."""
+"""Terms that can only dissipate (the lagged spring check-valve flow can run against its
+pressure drop, the relief valves have nothing to dissipate in most runs; see
+svdp_gym.model.POWER_NAMES)."""
 
 
 def test_names_cover_the_ledger():
