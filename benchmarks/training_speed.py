@@ -236,9 +236,9 @@ def setups(env_id: str) -> dict[str, Setup]:
               ratio, plain),
         Setup("sb3_sac_ratio_threads", "sb3", "sac", f"SB3 SAC, plain env, shipped with {ratio_what}, "
               "torch default threads", ratio, plain, threads=None),
-        Setup("sb3_ppo_16envs", "sb3", "ppo", f"SB3 PPO, plain env x 16 (DummyVecEnv), ppo.yaml's arguments "
-              f"(net {(ppo.get('policy_kwargs') or {}).get('net_arch')}, gamma {ppo.get('gamma')}), n_steps 256, batch 512",
-              ppo, plain, n_envs=16),
+        Setup("sb3_ppo_16envs", "sb3", "ppo", "SB3 PPO, plain env x 16 (DummyVecEnv), ppo.yaml's arguments "
+              f"(net {(ppo.get('policy_kwargs') or {}).get('net_arch')}, gamma {ppo.get('gamma')}), "
+              "n_steps 256, batch 512", ppo, plain, n_envs=16),
         Setup("sbx_sac", "sbx", "sac", "SBX SAC, plain env, sac.yaml's arguments", sbx_sac, plain),
         Setup("sbx_tqc", "sbx", "tqc", "SBX TQC, plain env, sac.yaml's arguments", sbx_sac, plain),
         Setup("sbx_crossq", "sbx", "crossq", "SBX CrossQ, plain env, sac.yaml's arguments, lr 1e-3, critic 512x512",
@@ -628,7 +628,7 @@ def machine_state() -> dict[str, Any]:
     return state
 
 
-def _reach_cell(row: Mapping[str, Any], budget_s: float) -> str:
+def _reach_cell(row: Mapping[str, Any]) -> str:
     if row.get("error"):
         return "error"
     if row["reached"]:
@@ -648,17 +648,17 @@ def markdown(report: Mapping[str, Any]) -> str:
         final = row["final_validation"]
         rows.append({
             "setup": row["setup"], "what": row["what"], "sps": row["learning_steps_per_s"],
-            "reach": _reach_cell(row, report["budget_s"]), "steps": str(row["timesteps"]),
+            "reach": _reach_cell(row), "steps": str(row["timesteps"]),
             "sample": row["final_sample_ratio"],
             "final": (f"{final['ratio']:.3f}" + (" [{:.3f}, {:.3f}]".format(*final["ratio_ci95"])
                                                   if final["ratio_ci95"][0] < final["ratio_ci95"][1] else "")
                       + (f", {final['terminated_episodes']} terminated" if final["terminated_episodes"] else "")
                       if final else "-"),
         })
-    lines = [] if not rows else [format_table(rows, [("setup", "set-up"), ("what", "configuration"), ("sps", "agent steps/s while learning"),
-                                 ("reach", f"to reach ratio < {report.get('target', 1.0):g} (steps, training s)"), ("steps", "steps trained"),
-                                 ("sample", "last sample ratio"), ("final", "final validation ratio [95 %]")],
-                          floatfmt={"sps": ".0f", "sample": ".3f"})]
+    columns = [("setup", "set-up"), ("what", "configuration"), ("sps", "agent steps/s while learning"),
+               ("reach", f"to reach ratio < {report.get('target', 1.0):g} (steps, training s)"),
+               ("steps", "steps trained"), ("sample", "last sample ratio"), ("final", "final validation ratio [95 %]")]
+    lines = [format_table(rows, columns, floatfmt={"sps": ".0f", "sample": ".3f"})] if rows else []
     overhead = report.get("vec_env_overhead")
     if overhead:
         bare = overhead["bare_env"]
@@ -687,7 +687,8 @@ def parser() -> argparse.ArgumentParser:
                         "(default: " + ", ".join(DEFAULT_CASES["positive"]) + " or the id's equivalents)")
     p.add_argument("--eval-seeds", type=int, default=2, help="seeds per stochastic sample case (default 2)")
     p.add_argument("--final-seeds", type=int, default=3,
-                   help="seeds per stochastic case of the final validation on all the id's cases; 0 skips it (default 3)")
+                   help="seeds per stochastic case of the final validation on all the id's cases; 0 skips it "
+                        "(default 3)")
     p.add_argument("--seed", type=int, default=0, help="training seed (default 0)")
     p.add_argument("--overhead-steps", type=int, default=3000,
                    help="agent steps of each vector-env overhead measurement; 0 skips it (default 3000)")
