@@ -100,7 +100,7 @@ def linear_models(model: pl.PlantModel) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--substeps", type=int, default=2)
+    parser.add_argument("--substeps", type=int, default=pl.DEFAULT_SUBSTEPS)
     parser.add_argument("--skip-reference", action="store_true", help="skip the Radau comparison (~80 s)")
     args = parser.parse_args()
     model = pl.compile_model()

@@ -13,7 +13,7 @@ time excluded), best of ``--repeats``:
 It also times ``import svdp_gym`` plus the first plant step in a fresh interpreter (numba's
 on-disk cache warm after the first run), so the start-up cost is visible.
 
-    taskset -c 0 python benchmarks/plant_speed.py [--repeats 5] [--substeps 2]
+    taskset -c 0 python benchmarks/plant_speed.py [--repeats 5] [--substeps 1]
 """
 from __future__ import annotations
 
@@ -65,7 +65,7 @@ def startup_seconds() -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument("--substeps", type=int, default=2)
+    parser.add_argument("--substeps", type=int, default=pl.DEFAULT_SUBSTEPS)
     args = parser.parse_args()
 
     params = SvdpParameters()

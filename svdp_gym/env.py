@@ -129,7 +129,7 @@ class SvdpEnv(gym.Env):
     - At the end of every episode ``info["episode_metrics"]`` reports, over the direction's
       evaluation window: rms / max velocity error (mm/s), rms / max position error (mm), rms
       piston-pressure error to 25 bar, time above and maximum excess of the limit, pump
-      hydraulic energy and the energy throttled in the valves (J).
+      hydraulic energy and every other term of the energy ledger (J; ``integrator.ENERGY_NAMES``).
 
     ## Info
 
@@ -200,7 +200,8 @@ class SvdpEnv(gym.Env):
     - Every configuration object may also be given as a plain dict of its fields (YAML,
       RLlib ``env_config``); unknown keys raise ``ValueError`` naming the accepted ones, and
       ``svdp_gym.config.asdict(config)`` gives the dict back.
-    - ``substeps``: integrator sub-steps per 1 ms (default 2).
+    - ``substeps``: the integrator's first try of sub-steps per 1 ms (default
+      ``plant.DEFAULT_SUBSTEPS`` = 1; its error control splits further where it must).
 
     ## Version History
 
@@ -213,7 +214,7 @@ class SvdpEnv(gym.Env):
     def __init__(self, direction: str = "positive", trajectory: Any = "quintic", start: str | None = None,
                  sensor_noise: bool | SensorConfig | None = None, randomize: bool | RandomizationRanges = False,
                  action_repeat: int = 1, params: SvdpParameters | None = None,
-                 reward: RewardConfig | None = None, substeps: int = 2, render_mode: str | None = None,
+                 reward: RewardConfig | None = None, substeps: int = pl.DEFAULT_SUBSTEPS, render_mode: str | None = None,
                  conditions: str | None = None) -> None:
         if conditions is not None:
             if conditions not in CONDITIONS:
