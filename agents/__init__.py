@@ -1,26 +1,29 @@
 """RL agents for the SvDP env: hyperparameters, residual RL on the thesis baselines, shipped models.
 
-- ``agents/hyperparams/<algo>.yaml``: reviewed hyperparameters, a ``default`` entry plus
-  per-env-id overrides (:func:`load_hyperparams`).
+- ``agents/hyperparams/<algo>.yaml``: hyperparameters in rl-baselines3-zoo's schema, one
+  entry per env id (:func:`load_hyperparams`); ``project.yaml``: train.py's own settings.
 - :class:`ResidualWrapper`: the agent's action is a scaled residual added to a baseline's
-  action (the baseline runs every 1 ms on the observation); :class:`AgentPolicy` replays a
-  trained agent (residual or not) on a plain env for evaluation.
+  action (the baseline runs every 1 ms on the observation); :class:`ObservationSubset`: the
+  agent sees some observation entries only; :class:`AgentPolicy` replays a trained agent
+  (residual or not, on its entries) on a plain env for evaluation.
 - ``agents/trained/*.zip``: shipped models, each with ``<name>.json`` (metadata + evaluation);
   :func:`load_agent` rebuilds the policy from the zip path alone, :func:`shipped_agents`
   lists them.
 
-Training, evaluation and comparison live in :mod:`agents.training` (imports torch and
-stable-baselines3), :mod:`agents.evaluation` and :mod:`agents.compare`; :mod:`agents.cli` is
-the command line that ``train.py`` runs. See docs/agents.md.
+Training, evaluation, the benchmark suites and the comparison live in
+:mod:`agents.training` (imports torch and stable-baselines3), :mod:`agents.evaluation`,
+:mod:`agents.benchmark` and :mod:`agents.compare`; :mod:`agents.cli` is the command line that
+``train.py`` runs. See docs/agents.md.
 """
 from .config import ALGOS, ConfigError, build_env_kwargs, load_hyperparams, parse_kwargs
-from .residual import AgentPolicy, ResidualWrapper, compose
+from .residual import AgentPolicy, ObservationSubset, ResidualWrapper, compose
 from .store import TRAINED_DIR, load_agent, metadata_path, read_metadata, shipped_agents
 
 __all__ = [
     "ALGOS",
     "AgentPolicy",
     "ConfigError",
+    "ObservationSubset",
     "ResidualWrapper",
     "TRAINED_DIR",
     "build_env_kwargs",

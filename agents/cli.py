@@ -27,6 +27,9 @@ def parser(prog: str = PROG) -> argparse.ArgumentParser:
     p.add_argument("--env-kwargs", nargs="*", default=[], metavar="KEY=VALUE",
                    help="env kwargs, values parsed as YAML, e.g. trajectory=ramp action_repeat=2 sensor_noise=true "
                         "'reward={velocity_error_scale_m_s: 0.03}'")
+    p.add_argument("--hyperparams", nargs="*", default=[], metavar="KEY=VALUE",
+                   help="replace entries of the YAML's zoo entry, values parsed as YAML, e.g. learning_rate=1e-4 "
+                        "n_steps=1024 'policy_kwargs=\"dict(net_arch=[32, 32])\"'")
     p.add_argument("--timesteps", type=int, default=None, help="training budget in agent steps (default: YAML)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--n-envs", type=int, default=None, help="parallel training envs (default: YAML)")
@@ -153,7 +156,8 @@ def run_training(args: argparse.Namespace) -> int:
 
     config = resolve_config(args.algo, env_id, parse_kwargs(args.env_kwargs), seed=args.seed,
                             residual=args.residual, residual_scale=args.residual_scale, n_timesteps=args.timesteps,
-                            n_envs=args.n_envs, eval_freq=args.eval_freq, checkpoint_freq=args.checkpoint_freq)
+                            n_envs=args.n_envs, eval_freq=args.eval_freq, checkpoint_freq=args.checkpoint_freq,
+                            hyperparams=parse_kwargs(args.hyperparams, "hyperparameter"))
     run_job(config, Path(args.out) if args.out else None, episodes=args.episodes, eval_seed=args.eval_seed,
             compare_after=not args.no_compare, progress_bar=not args.no_progress_bar, threads=args.threads,
             tensorboard=args.tensorboard, test_seeds=args.suite_episodes, test_cases=args.suite_cases,

@@ -51,14 +51,15 @@ HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
 PROJECT_FILE = "project.yaml"
 """train.py's settings without a zoo key, in :data:`HYPERPARAMS_DIR`."""
 ALGOS = ("sac", "td3", "ppo")
-ZOO_KEYS = ("n_timesteps", "policy", "n_envs", "normalize", "env_wrapper", "policy_kwargs", "callback",
-            "frame_stack", "env_kwargs", "noise_type", "noise_std")
-"""The rl-baselines3-zoo keys train.py reads itself; all other keys go to the SB3 constructor."""
+ZOO_KEYS = ("n_timesteps", "n_envs", "normalize", "env_wrapper", "callback", "frame_stack", "env_kwargs",
+            "noise_type", "noise_std")
+"""The rl-baselines3-zoo keys train.py consumes itself; all other keys (``policy`` and
+``policy_kwargs`` included) go to the SB3 constructor."""
 UNSUPPORTED_ZOO_KEYS = ("vec_env_wrapper", "monitor_kwargs", "replay_buffer_class")
 RESIDUAL_WRAPPER = "agents.residual.ResidualWrapper"
 ENV_ID_OF = {direction: env_id for env_id, direction in ENV_IDS.items()}
 """Motion direction -> registered env id (the inverse of ``svdp_gym.constants.ENV_IDS``)."""
-DEFAULT_ALGO = "sac"
+DEFAULT_ALGO = "ppo"
 DEFAULT_ENV = ENV_ID_OF["positive"]
 TRAINING_ONLY_KWARGS = ("reward", "action_repeat", "trajectory")
 """Env kwargs that shape training only: evaluation runs the env at 1 ms with the default
@@ -183,21 +184,21 @@ def eval_policy_kwargs(value: Any) -> dict[str, Any]:
     return result
 
 
-def parse_kwargs(items: list[str] | None) -> dict[str, Any]:
+def parse_kwargs(items: list[str] | None, what: str = "env kwarg") -> dict[str, Any]:
     """``["trajectory=ramp", "action_repeat=2"]`` -> dict; values are parsed as YAML
     (``2`` -> int, ``true`` -> bool, ``{velocity_error_scale_m_s: 0.03}`` -> dict)."""
     out: dict[str, Any] = {}
     for item in items or []:
         if "=" not in item:
-            raise ConfigError(f"env kwarg {item!r} is not of the form key=value")
+            raise ConfigError(f"{what} {item!r} is not of the form key=value")
         key, raw = item.split("=", 1)
         key = key.strip()
         if not key.isidentifier():
-            raise ConfigError(f"env kwarg name {key!r} is not a valid identifier")
+            raise ConfigError(f"{what} name {key!r} is not a valid identifier")
         try:
             out[key] = yaml.safe_load(raw) if raw.strip() else ""
         except yaml.YAMLError as exc:
-            raise ConfigError(f"cannot parse the value of env kwarg {key!r}: {raw!r} ({exc})") from None
+            raise ConfigError(f"cannot parse the value of {what} {key!r}: {raw!r} ({exc})") from None
     return out
 
 

@@ -158,15 +158,16 @@ def _apply_residual(wrappers: list[tuple[str, dict]], env_kwargs: dict[str, Any]
 def resolve_config(algo: str, env_id: str, cli_kwargs: dict[str, Any] | None = None, *, seed: int = 0,
                    residual: str | None = None, residual_scale: float | Sequence[float] | None = None,
                    n_timesteps: int | None = None, n_envs: int | None = None, eval_freq: int | None = None,
-                   checkpoint_freq: int | None = None) -> RunConfig:
+                   checkpoint_freq: int | None = None, hyperparams: dict[str, Any] | None = None) -> RunConfig:
     """The zoo entry of ``algo`` / ``env_id`` and ``project.yaml`` overridden by the given values, checked.
 
-    ``residual`` "none" / "off" / "" switches off a residual the YAML sets; a one-element
-    ``residual_scale`` is a single scale. Raises :class:`ConfigError` on a bad env id, env
-    kwarg, wrapper, baseline, residual scale or budget.
+    ``hyperparams`` replace entries of the zoo entry (``--hyperparams``, the zoo's
+    ``--hyperparams`` / ``-params``); ``residual`` "none" / "off" / "" switches off a residual
+    the YAML sets; a one-element ``residual_scale`` is a single scale. Raises
+    :class:`ConfigError` on a bad env id, env kwarg, wrapper, baseline, residual scale or budget.
     """
     direction = direction_of(env_id)
-    hp = load_hyperparams(algo, env_id)
+    hp = {**load_hyperparams(algo, env_id), **(hyperparams or {})}
     project = load_project_settings(env_id)
     env_kwargs = dict(hp.get("env_kwargs") or {})
     env_kwargs.update(cli_kwargs or {})

@@ -51,6 +51,7 @@ def test_hyperparams_are_zoo_entries(algo):
     from agents.training import wrap
 
     accepted = set(ZOO_KEYS) | set(inspect.signature(algo_class(algo).__init__).parameters) - {"self", "env"}
+    assert {"policy", "policy_kwargs"} <= accepted - set(ZOO_KEYS)  # constructor arguments, not consumed
     for env_id in (POS, NEG, "svdp_gym/SvDP-Full-v0", "default"):
         hp = load_hyperparams(algo, env_id)
         assert set(hp) <= accepted, set(hp) - accepted
@@ -256,6 +257,7 @@ def test_resolve_config_reads_the_zoo_entry_and_the_command_line():
     assert "action_repeat" not in config.env_kwargs  # the residual wrapper repeats, the env runs at 1 ms
     assert config.env_kwargs["trajectory"] == "ramp" and config.env_kwargs["randomize"] is True
     assert config.hyperparams["gamma"] == 0.8 and "env_wrapper" not in config.hyperparams
+    assert config.hyperparams["policy_kwargs"] == "dict(net_arch=[64, 64])"  # reaches the constructor
     assert config.eval_freq == config.n_timesteps // 4  # project.yaml n_evaluations
     plain_rl = resolve_config("sac", NEG, residual="none", n_timesteps=10)
     assert (plain_rl.residual, plain_rl.observation_keys, plain_rl.action_repeat) == (None, None, 10)
@@ -362,7 +364,7 @@ def test_command_line_keeps_its_options():
         "--eval-seed", "--no-compare", "--no-progress-bar", "--threads", "--benchmark", "--suite", "--seeds",
         "--workers", "--tensorboard", "--suite-episodes", "--suite-cases"}
     assert parser().parse_args([]).directions == ["positive", "negative", "full"]
-    assert parser().parse_args([]).algo == "sac"
+    assert parser().parse_args([]).algo == "ppo"
 
 
 def _run(*args, timeout=600):
@@ -376,8 +378,8 @@ def test_short_training_run_writes_everything_and_reports(tmp_path):
     evaluations in the CSV and TensorBoard, the test report on one case, --evaluate reproducing
     the final evaluation."""
     out = tmp_path / "run"
-    proc = _run("--timesteps", "600", "--seed", "3", "--out", str(out), "--no-progress-bar", "--checkpoint-freq", "300",
-                "--eval-freq", "300", "--tensorboard", str(tmp_path / "tb"),
+    proc = _run("--timesteps", "1024", "--seed", "3", "--out", str(out), "--no-progress-bar", "--checkpoint-freq", "512",
+                "--eval-freq", "512", "--tensorboard", str(tmp_path / "tb"),
                 "--suite-cases", "positive/thesis_quintic/nominal")
     assert proc.returncode == 0, proc.stderr[-3000:]
     for name in ("config.yaml", "command.txt", "seed.txt", "progress.csv", "evaluations.csv", "model.zip",
@@ -385,12 +387,12 @@ def test_short_training_run_writes_everything_and_reports(tmp_path):
         assert (out / name).is_file(), name
     assert list((out / "checkpoints").glob("model_*_steps.zip"))
     assert (out / "seed.txt").read_text().strip() == "3"
-    assert "--timesteps 600" in (out / "command.txt").read_text()
+    assert "--timesteps 1024" in (out / "command.txt").read_text()
     rows = list(csv.DictReader(open(out / "evaluations.csv")))
-    assert [int(r["timesteps"]) for r in rows] == [300, 600] and float(rows[-1]["rms_velocity_error_ratio"]) > 0
+    assert [int(r["timesteps"]) for r in rows] == [512, 1024] and float(rows[-1]["rms_velocity_error_ratio"]) > 0
     assert list((tmp_path / "tb" / "run").glob("events.out.tfevents.*"))
     meta = json.loads((out / "model.json").read_text())
-    assert (meta["residual"], meta["action_repeat"], meta["algo"]) == ("conservative", 10, "sac")
+    assert (meta["residual"], meta["action_repeat"], meta["algo"]) == ("conservative", 10, "ppo")
     assert len(meta["observation_keys"]) == 7
     policy, _ = load_agent(out / "model.zip")
     assert policy.baseline is not None and policy.action_repeat == 10
