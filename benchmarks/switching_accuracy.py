@@ -26,7 +26,6 @@ import numpy as np
 
 from svdp_gym import analysis
 from svdp_gym import plant as pl
-from svdp_gym.constants import CONTROL_PERIOD_S
 
 BAR = 1e5
 START_POSITION_M = 0.375
@@ -37,24 +36,11 @@ BOUNDS = {"velocity_pct": 1.0, "chamber_bar": 0.2, "pump_side_bar": 0.3}
 
 def bang_bang_segments(period_ms: int, valve: bool, seed: int, model: pl.PlantModel,
                        duration_s: float = DURATION_S) -> list[tuple[float, np.ndarray]]:
-    """Piecewise-constant inputs: servo +-limit with a random sign every ``period_ms``, the
-    piston-side valve shut or (``valve``) shut / fully open at random."""
-    rng = np.random.default_rng(seed)
-    limit = model.params.servo_speed_limit_rad_s
-    n = int(round(duration_s / CONTROL_PERIOD_S))
-    segments, k = [], 0
-    while k < n:
-        periods = min(period_ms, n - k)
-        sign = rng.choice([-1.0, 1.0])
-        spool = float(rng.choice([0.0, 1.0])) if valve else 0.0
-        segments.append((periods * CONTROL_PERIOD_S, np.array([sign * limit, spool, 0.0])))
-        k += periods
-    return segments
+    """:func:`analysis.bang_bang_segments` at the model's servo limit."""
+    return analysis.bang_bang_segments(period_ms, valve, seed, model.params.servo_speed_limit_rad_s, duration_s)
 
 
-def inputs_of(segments: list[tuple[float, np.ndarray]]) -> np.ndarray:
-    """One input row per control period."""
-    return np.concatenate([np.tile(u, (int(round(d / CONTROL_PERIOD_S)), 1)) for d, u in segments])
+inputs_of = analysis.segment_inputs
 
 
 def rms(a: np.ndarray) -> float:

@@ -26,6 +26,29 @@ from svdp_gym.parameters import SvdpParameters
 from svdp_gym.plant import rest_state
 
 
+def segment_inputs(segments: list[tuple[float, np.ndarray]]) -> np.ndarray:
+    """One input row per control period of piecewise-constant ``[(duration_s, u), ...]``
+    (the input format of :func:`svdp_gym.plant.simulate`)."""
+    return np.concatenate([np.tile(u, (int(round(d / CONTROL_PERIOD_S)), 1)) for d, u in segments])
+
+
+def bang_bang_segments(period_ms: int, valve: bool, seed: int, servo_limit_rad_s: float,
+                       duration_s: float = 1.0) -> list[tuple[float, np.ndarray]]:
+    """The inputs an untrained RL agent gives: the servo at +-``servo_limit_rad_s`` with a random
+    sign every ``period_ms``, the piston-side valve shut or (``valve``) shut / fully open at
+    random at each switch; piecewise constant, for :func:`reference_open_loop`."""
+    rng = np.random.default_rng(seed)
+    n = int(round(duration_s / CONTROL_PERIOD_S))
+    segments, k = [], 0
+    while k < n:
+        periods = min(period_ms, n - k)
+        sign = rng.choice([-1.0, 1.0])
+        spool = float(rng.choice([0.0, 1.0])) if valve else 0.0
+        segments.append((periods * CONTROL_PERIOD_S, np.array([sign * servo_limit_rad_s, spool, 0.0])))
+        k += periods
+    return segments
+
+
 def reference_open_loop(x0: np.ndarray, segments: list[tuple[float, np.ndarray]],
                         model: md.PlantModel | SvdpParameters | None = None, rtol: float = 1e-8,
                         method: str = "Radau") -> tuple[np.ndarray, np.ndarray]:

@@ -14,7 +14,6 @@ import pytest
 import svdp_gym
 from svdp_gym import analysis
 from svdp_gym import plant as pl
-from svdp_gym.constants import CONTROL_PERIOD_S
 from svdp_gym.parameters import SvdpParameters
 
 BAR = 1e5
@@ -29,22 +28,10 @@ def model() -> pl.PlantModel:
 
 
 def bang_bang_segments(period_ms: int, valve: bool, seed: int, duration_s: float = 1.0):
-    """Servo +-limit with a random sign every ``period_ms``; the piston-side valve shut, or
-    (``valve``) shut or fully open at random at each switch."""
-    rng = np.random.default_rng(seed)
-    n = int(round(duration_s / CONTROL_PERIOD_S))
-    segments, k = [], 0
-    while k < n:
-        periods = min(period_ms, n - k)
-        sign = rng.choice([-1.0, 1.0])
-        spool = float(rng.choice([0.0, 1.0])) if valve else 0.0
-        segments.append((periods * CONTROL_PERIOD_S, np.array([sign * W_MAX, spool, 0.0])))
-        k += periods
-    return segments
+    return analysis.bang_bang_segments(period_ms, valve, seed, W_MAX, duration_s)
 
 
-def inputs_of(segments) -> np.ndarray:
-    return np.concatenate([np.tile(u, (int(round(d / CONTROL_PERIOD_S)), 1)) for d, u in segments])
+inputs_of = analysis.segment_inputs
 
 
 def rms(a) -> float:
