@@ -378,8 +378,10 @@ def test_short_training_run_writes_everything_and_reports(tmp_path):
     evaluations in the CSV and TensorBoard, the test report on one case, --evaluate reproducing
     the final evaluation."""
     out = tmp_path / "run"
+    # PPO learns in whole rollouts (n_steps): two rollouts of 512 make the 1024 steps
     proc = _run("--timesteps", "1024", "--seed", "3", "--out", str(out), "--no-progress-bar", "--checkpoint-freq", "512",
-                "--eval-freq", "512", "--tensorboard", str(tmp_path / "tb"),
+                "--eval-freq", "512", "--tensorboard", str(tmp_path / "tb"), "--hyperparams", "n_steps=512",
+                "batch_size=256",
                 "--suite-cases", "positive/thesis_quintic/nominal")
     assert proc.returncode == 0, proc.stderr[-3000:]
     for name in ("config.yaml", "command.txt", "seed.txt", "progress.csv", "evaluations.csv", "model.zip",
