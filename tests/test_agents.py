@@ -258,7 +258,7 @@ def test_resolve_config_reads_the_zoo_entry_and_the_command_line():
     assert config.env_kwargs["trajectory"] == "ramp" and config.env_kwargs["randomize"] is True
     assert config.hyperparams["gamma"] == 0.8 and "env_wrapper" not in config.hyperparams
     assert config.hyperparams["policy_kwargs"] == "dict(net_arch=[64, 64])"  # reaches the constructor
-    assert config.eval_freq == config.n_timesteps // 4  # project.yaml n_evaluations
+    assert config.eval_freq == config.n_timesteps // 8  # project.yaml n_evaluations
     plain_rl = resolve_config("sac", NEG, residual="none", n_timesteps=10)
     assert (plain_rl.residual, plain_rl.observation_keys, plain_rl.action_repeat) == (None, None, 10)
     assert plain_rl.env_kwargs["action_repeat"] == 10 and plain_rl.n_timesteps == 10

@@ -27,7 +27,7 @@
 #   The action head starts at ~0 (SB3's orthogonal init, gain 0.01): the agent starts at the
 #   conservative set.
 common: &common
-  n_timesteps: 100000
+  n_timesteps: 80000
   policy: MlpPolicy
   n_envs: 1
   normalize: false
@@ -53,7 +53,7 @@ common: &common
   n_steps: 2048
   batch_size: 512
   n_epochs: 10
-  learning_rate: 0.0003
+  learning_rate: 0.0001
   gamma: 0.9                               # ~100 ms horizon at 10 ms per step
   gae_lambda: 0.9
   clip_range: 0.2

@@ -9,18 +9,19 @@
 #   VALIDATION suite (svdp_gym.benchmark): these trajectories of the run's env id under the run's
 #   condition (nominal / sensor_noise / randomize / both, from its env kwargs), `seeds` seeds
 #   per stochastic case. Kept to three episodes so that an evaluation takes seconds.
-# test: the main job's report after training, on the TEST suite restricted to the run's env id:
-#   `seeds` of the suite's 10 seeds per stochastic case (a documented fixed subset, so that
-#   the report fits in the main job's 10 minutes), `workers` processes. Nothing is selected
-#   on it. `python train.py --benchmark <run>/best_model.zip` gives the full suite.
+# test: the main job's report after training, on the TEST suite restricted to the run's env id
+#   (an agent applies to its own id only): `seeds` per stochastic case (10, the suite's own, so
+#   the report is the suite's figure for that id; it takes ~1.5 min of the main job's 10),
+#   `workers` processes. Nothing is selected on it; --suite-episodes / --suite-cases make it
+#   smaller (the verdict line then names the subset).
 default:
-  n_evaluations: 4
+  n_evaluations: 8
   checkpoint_freq: 25000
   validation:
     trajectories: [thesis_quintic, thesis_ramp, fast_1.04x]
     seeds: 1
   test:
-    seeds: 3
+    seeds: 10
     workers: 2
 
 svdp_gym/SvDP-Full-v0:
