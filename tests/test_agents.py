@@ -256,7 +256,7 @@ def test_resolve_config_reads_the_zoo_entry_and_the_command_line():
     assert (config.residual, config.residual_scale, config.action_repeat) == ("conservative", [1.0, 0.0], 4)
     assert "action_repeat" not in config.env_kwargs  # the residual wrapper repeats, the env runs at 1 ms
     assert config.env_kwargs["trajectory"] == "ramp" and config.env_kwargs["randomize"] is True
-    assert config.hyperparams["gamma"] == 0.8 and "env_wrapper" not in config.hyperparams
+    assert config.hyperparams["gamma"] == 0.9 and "env_wrapper" not in config.hyperparams
     assert config.hyperparams["policy_kwargs"] == "dict(net_arch=[64, 64])"  # reaches the constructor
     assert config.eval_freq == config.n_timesteps // 8  # project.yaml n_evaluations
     plain_rl = resolve_config("sac", NEG, residual="none", n_timesteps=10)

@@ -26,6 +26,9 @@
 #   Independent Gaussian noise every 10 ms is filtered away by them and taught nothing.
 #   The action head starts at ~0 (SB3's orthogonal init, gain 0.01): the agent starts at the
 #   conservative set.
+# - learning_rate 1e-4, 80k steps: at 3e-4 the policy drifted after its best evaluation and
+#   training seeds differed more (best validation-sample ratio 0.31 / 0.93 / 0.98 for seeds
+#   0 / 1 / 2 against 0.40 / 0.55 / 0.98 at 1e-4); the periodic evaluation keeps the best.
 common: &common
   n_timesteps: 80000
   policy: MlpPolicy

@@ -1,24 +1,17 @@
 # SAC hyperparameters for the SvDP envs, in rl-baselines3-zoo's schema: one complete entry per
 # env id (`default` for any other id), sharing their common part through the `&common` anchor.
-#   python train.py                                                  # reads this file (SAC is the default)
+#   python train.py --algo sac
 #   python -m rl_zoo3.train --algo sac --env svdp_gym/SvDP-Positive-v0 \
 #       --conf-file agents/hyperparams/sac.yaml --gym-packages svdp_gym
 # train.py's own settings (periodic evaluation on the validation suite, checkpoints, the test
-# report) are in project.yaml, which the zoo does not read. docs/agents.md explains each choice.
+# report) are in project.yaml, which the zoo does not read.
 #
-# The default job: residual RL on the conservative set, learning a feed-forward.
-# - env_kwargs: domain randomisation. Every episode draws a new reference (trajectory: random,
-#   svdp_gym.references), new plant parameters (randomize) and noisy position sensing with the
-#   SA2 velocity estimate (sensor_noise), so that the agent learns the distribution, not one
-#   trajectory. reward: velocity_error_scale_m_s 0.03 (env default 0.1 m/s) so that the
-#   conservative set's 8-50 mm/s errors cost 7-100 % of the tracking term instead of 1-25 %.
-# - ResidualWrapper: action = conservative set's action + [1.0, 0.0] * agent action; the
-#   baseline runs every 1 ms, the agent decides every 10 ms (action_repeat). A scale of 1 on the
-#   servo lets the residual reach the full feed-forward (the hand-written one needs 0.9 at the
-#   thesis' 187.5 mm/s); 0 on the valve leaves the pressure loop to the baseline.
-# - ObservationSubset: the agent sees the reference only (position, velocity, acceleration and
-#   the 10-100 ms velocity previews), so it learns a feed-forward that the sensor noise cannot
-#   reach, while the conservative cascade's feedback handles the plant.
+# The setup of the default job (ppo.yaml: residual feed-forward on the conservative set, the
+# agent seeing the reference only, domain randomisation; the comments there say why) with SAC.
+# Not the default: 10k steps of this entry reached 0.92 of the conservative set's rms velocity
+# error on the positive validation cases (2.53 with gamma 0.8, lr 1e-3 and one gradient step
+# per agent step), where PPO with gSDE reached 0.41-0.71 in 60k steps of about the same wall
+# time (docs/agents.md, "Choosing the default").
 common: &common
   n_timesteps: 30000
   policy: MlpPolicy
@@ -41,13 +34,13 @@ common: &common
         keys: [reference_position, reference_velocity, reference_acceleration, reference_velocity_preview_10ms,
                reference_velocity_preview_25ms, reference_velocity_preview_50ms, reference_velocity_preview_100ms]
   policy_kwargs: "dict(net_arch=[64, 64])"
-  learning_rate: 0.001
+  learning_rate: 0.0003
   buffer_size: 100000
   learning_starts: 500
   batch_size: 128
-  gamma: 0.8                               # ~50 ms horizon at 10 ms per step: the servo answers in ~20 ms
+  gamma: 0.9                               # ~100 ms horizon at 10 ms per step: the servo answers in ~20 ms
   tau: 0.005
-  train_freq: 1
+  train_freq: 2
   gradient_steps: 1
   ent_coef: auto
 

@@ -1,11 +1,11 @@
-# TD3 hyperparameters for the SvDP envs, in rl-baselines3-zoo's schema (see sac.yaml for the
+# TD3 hyperparameters for the SvDP envs, in rl-baselines3-zoo's schema (see ppo.yaml for the
 # layout and the residual / observation / domain-randomisation choices, which are the same here).
 #   python train.py --algo td3
 #   python -m rl_zoo3.train --algo td3 --env svdp_gym/SvDP-Positive-v0 \
 #       --conf-file agents/hyperparams/td3.yaml --gym-packages svdp_gym
-# Not the default: with the same residual setup, 10k steps of TD3 ended at 1.40 times the
-# conservative set's rms velocity error on the validation sample where SAC reached 0.92
-# (docs/agents.md, "Choosing the default").
+# Not the default: 10k steps of this entry ended at 1.40 times the conservative set's rms
+# velocity error on the positive validation cases, SAC at 0.92, PPO with gSDE (ppo.yaml) at
+# 0.41-0.71 after 60k steps (docs/agents.md, "Choosing the default").
 common: &common
   n_timesteps: 30000
   policy: MlpPolicy
