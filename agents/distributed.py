@@ -629,7 +629,7 @@ def _trial_entry(plan: Plan, result) -> dict[str, Any]:
     finished = bool(metrics.get("finished")) and (run_dir / "model.zip").exists()
     status = "finished" if finished else ("error" if result.error else "stopped by the scheduler")
     return {"name": plan.name(sample, seed), "sample": sample, "seed": seed, "run_dir": str(run_dir),
-            "status": status, "error": None if result.error is None else str(result.error).splitlines()[0],
+            "status": status, "model": str(selected_model(run_dir)) if finished else None, "error": None if result.error is None else str(result.error).splitlines()[0],
             "timesteps": metrics.get("timesteps"), "attempts": len(attempts), "retried": len(attempts) > 1,
             "resumed_from_timesteps": [a["resumed_from_timesteps"] for a in attempts[1:]],
             "node_ids": sorted({a["node_id"] for a in attempts}), "pids": [a["pid"] for a in attempts],
@@ -637,22 +637,30 @@ def _trial_entry(plan: Plan, result) -> dict[str, Any]:
             "hyperparams": plan.samples[sample]}
 
 
+def selected_model(run_dir: str | Path) -> Path:
+    """The model a run reports, as train.py does: ``best_model.zip`` (the checkpoint chosen on the
+    periodic validation sample) where the run wrote one, else the final ``model.zip``."""
+    best = Path(run_dir) / "best_model.zip"
+    return best if best.exists() else Path(run_dir) / "model.zip"
+
+
 def _agent_episodes(plan: Plan, trials: Sequence[dict], suite: bm.Suite, reuse_validation: bool) -> list[tuple]:
-    """(name, spec, episodes) of the finished ``trials`` on ``suite``: the trial's own final validation
-    episodes where it wrote them, the rest run on Ray now."""
+    """(name, spec, episodes) of the finished ``trials``' selected models on ``suite``: the trial's own
+    final validation episodes where it wrote them for that model, the rest run on Ray now."""
     have: dict[str, Episodes] = {}
     todo = {}
     for t in trials:
         path = Path(t["run_dir"]) / "validation_episodes.json"
-        if reuse_validation and path.exists():
+        model = selected_model(t["run_dir"])
+        if reuse_validation and path.exists() and model.name == "model.zip":
             data = json.loads(path.read_text())
             have[t["name"]] = {(c, int(s)): m for c, s, m in data["episodes"]}
         else:
-            todo[t["name"]] = str(Path(t["run_dir"]) / "model.zip")
+            todo[t["name"]] = str(model)
     if todo:
         report = run_suite_on_ray(todo, suite, progress=False)
         have.update({name: episodes_of(report, name) for name in todo})
-    return [(t["name"], str(Path(t["run_dir"]) / "model.zip"), have[t["name"]]) for t in trials]
+    return [(t["name"], str(selected_model(t["run_dir"])), have[t["name"]]) for t in trials]
 
 
 def _figures(report: Mapping, names: Sequence[str]) -> dict[str, Any]:
@@ -703,7 +711,7 @@ def _evaluate_and_summarise(plan: Plan, trials: list[dict], validation: bm.Suite
         summary["selection"] = _select(plan, trials, summary["validation"]["per_trial"], options.seeds)
         chosen = [t for t in finished if t["sample"] == summary["selection"]["sample"]]
     test_report = run_suite_on_ray({bm.REFERENCE_POLICY: bm.REFERENCE_POLICY,
-                                    **{t["name"]: str(Path(t["run_dir"]) / "model.zip") for t in chosen}},
+                                    **{t["name"]: str(selected_model(t["run_dir"])) for t in chosen}},
                                    test, progress=False)
     bm.write_report(test_report, plan.out / "benchmark_test")
     summary["test"] = _figures(test_report, [t["name"] for t in chosen])
