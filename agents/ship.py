@@ -1,0 +1,134 @@
+"""Ship an agent: the validation-selected seed of a multi-seed run, with its test-suite report.
+
+    python train.py --env svdp_gym/SvDP-Negative-v0 --seeds 0,1,2 --ray local --out runs/neg
+    python -m agents.ship runs/neg
+
+Reads ``OUT/summary.json`` (``train.py --seeds ... --ray``), picks the seed with the lowest
+validation-suite aggregate (the test figures of the seeds are in the summary but play no part
+in the choice), and writes into ``agents/trained/``:
+
+- ``<name>.zip`` and ``<name>.json``: the seed's selected model (its ``best_model.zip``) with its
+  metadata, the nominal evaluation on the thesis trajectory, the command that trained it, the
+  selection rule and every seed's validation and test aggregates with their spread;
+- ``<name>/benchmark.json`` (``.md``, ``.png``): the test suite of its direction with the
+  conservative and high-performance baselines (and the blend on the full id);
+- ``<name>/targets.md`` and ``targets.json``: :mod:`agents.targets` on that report.
+
+``<name>`` defaults to ``<algo>_residual_<baseline>_<env name>`` (``<algo>_<env name>`` without
+a residual).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+from .config import ConfigError
+from .store import TRAINED_DIR, read_metadata, write_json
+
+SELECTION_RULE = ("the seed with the lowest validation-suite aggregate (geometric mean over the direction's "
+                  "validation cases of the rms velocity error over the conservative set's); the test suite "
+                  "plays no part")
+
+
+def choose(summary: Mapping[str, Any]) -> dict[str, Any]:
+    """The finished trial of a seeds run with the lowest validation ratio; ValueError if none."""
+    if summary.get("mode") != "seeds":
+        raise ValueError(f"summary mode must be 'seeds' (train.py --seeds ... --ray), got {summary.get('mode')!r}")
+    per = summary.get("validation", {}).get("per_trial", {})
+    finished = [t for t in summary["trials"] if t["status"] == "finished" and t["name"] in per]
+    if not finished:
+        raise ValueError("the summary has no finished trial with a validation figure")
+    return min(finished, key=lambda t: per[t["name"]]["ratio"])
+
+
+def default_name(meta: Mapping[str, Any]) -> str:
+    env_name = meta["env_id"].split("/")[-1]
+    residual = meta.get("residual")
+    return f"{meta['algo']}_residual_{residual}_{env_name}" if residual else f"{meta['algo']}_{env_name}"
+
+
+def _seed_figures(summary: Mapping[str, Any]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for suite in ("validation", "test"):
+        block = summary.get(suite) or {}
+        out[suite] = {"per_seed": {name: {"ratio": f["ratio"], "ratio_ci95_over_episodes": f["ratio_ci95_over_episodes"],
+                                          "held_out_ratio": f["held_out_ratio"]}
+                                   for name, f in block.get("per_trial", {}).items()},
+                      "over_seeds": block.get("over_trials")}
+    return out
+
+
+def ship(run_out: str | Path, name: str | None = None, dest: str | Path = TRAINED_DIR, workers: int | None = None,
+         episodes: int | None = None, progress: bool = True, case_globs: Sequence[str] | None = None) -> Path:
+    """Copy the chosen seed's model into ``dest`` and write its reports (module docstring); the zip path.
+
+    ``episodes`` (per stochastic case) and ``case_globs`` shrink the test report below the whole
+    suite of the direction (for tests; a shipped agent's report is the whole suite)."""
+    from svdp_gym.evaluation import evaluate
+
+    from . import benchmark as agents_benchmark
+    from . import targets
+    from .distributed import selected_model
+    from .evaluation import summarise
+    from .store import load_agent
+    from .training import baselines_of
+
+    run_out, dest = Path(run_out), Path(dest)
+    summary_path = run_out / "summary.json"
+    if not summary_path.is_file():
+        raise ValueError(f"run_out must hold a summary.json (train.py --seeds ... --ray --out DIR), got {run_out}")
+    summary = json.loads(summary_path.read_text())
+    trial = choose(summary)
+    model = selected_model(trial["run_dir"])
+    meta = read_metadata(model)
+    name = name or default_name(meta)
+    dest.mkdir(parents=True, exist_ok=True)
+    target = dest / f"{name}.zip"
+    shutil.copy(model, target)
+    command = (Path(trial["run_dir"]) / "command.txt")
+    direction = meta["direction"]
+    meta["label"] = f"{name} (shipped)"
+    meta["shipped"] = {
+        "trained_by": command.read_text().strip() if command.is_file() else None,
+        "source": str(model), "seed": trial["seed"], "selection": SELECTION_RULE,
+        "validation_ratio": summary["validation"]["per_trial"][trial["name"]]["ratio"],
+        "seeds": _seed_figures(summary),
+        "test_report": f"{name}/benchmark.json",
+    }
+    write_json(dest / f"{name}.json", meta)
+    policy, _ = load_agent(target)
+    meta["evaluation"] = {"nominal": {"env_id": meta["env_id"], "env_kwargs": {}, "seed": 0,
+                                      **summarise(evaluate(policy, meta["env_id"], {}, 1, seed=0))}}
+    write_json(dest / f"{name}.json", meta)
+    specs = {name: str(target), **{b: b for b in baselines_of(direction)}}
+    report = agents_benchmark.run(specs, dest / name, "test", episodes, case_globs, workers, progress, [direction])
+    results = targets.check(report, name)
+    (dest / name / "targets.md").write_text("".join(targets.markdown(r) for r in results))
+    (dest / name / "targets.json").write_text(json.dumps(results, indent=2))
+    print("".join(targets.markdown(r) for r in results))
+    print(f"shipped {target} (seed {trial['seed']}, validation ratio {meta['shipped']['validation_ratio']:.3f})")
+    return target
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="agents.ship", description=__doc__.split("\n\n")[0])
+    p.add_argument("run_out", help="the --out folder of train.py --seeds ... --ray")
+    p.add_argument("--name", default=None, help="file name of the shipped agent (default from its metadata)")
+    p.add_argument("--dest", default=str(TRAINED_DIR), help="destination folder (default agents/trained)")
+    p.add_argument("--workers", type=int, default=None, help="benchmark worker processes (default: all cores)")
+    p.add_argument("--no-progress", action="store_true")
+    args = p.parse_args(argv)
+    try:
+        ship(args.run_out, args.name, args.dest, args.workers, progress=not args.no_progress)
+    except (ValueError, ConfigError) as exc:
+        print(f"agents.ship: error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

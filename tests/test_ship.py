@@ -1,0 +1,64 @@
+"""agents.ship: the validation-selected seed goes to the destination with its reports."""
+from __future__ import annotations
+
+import json
+import shutil
+
+import pytest
+
+from agents import ship
+from agents.store import load_agent, shipped_agents
+
+pytestmark = pytest.mark.slow
+
+
+def _summary(runs, ratios):
+    trials = [{"name": f"seed_{s}", "seed": s, "run_dir": str(d), "status": "finished"} for s, d in runs.items()]
+    per = {f"seed_{s}": {"ratio": r, "ratio_ci95_over_episodes": [r, r], "held_out_ratio": r, "cases": 1,
+                         "cases_terminated": 0} for s, r in ratios.items()}
+    return {"mode": "seeds", "trials": trials, "validation": {"per_trial": per, "over_trials": {}},
+            "test": {"per_trial": per, "over_trials": {}}}
+
+
+@pytest.fixture(scope="module")
+def seeds_run(tmp_path_factory):
+    """Two seed folders of one real short PPO run (as the Ray seeds path writes them)."""
+    import train
+
+    root = tmp_path_factory.mktemp("seeds")
+    first = root / "seed_0"
+    assert train.main(["--timesteps", "256", "--seed", "0", "--out", str(first), "--no-progress-bar",
+                       "--no-compare", "--eval-freq", "256", "--hyperparams", "n_steps=256", "batch_size=128"]) == 0
+    shutil.copytree(first, root / "seed_1")
+    return root
+
+
+def test_ship_takes_the_lowest_validation_ratio_and_writes_the_reports(seeds_run, tmp_path):
+    runs = {0: seeds_run / "seed_0", 1: seeds_run / "seed_1"}
+    (seeds_run / "summary.json").write_text(json.dumps(_summary(runs, {0: 0.9, 1: 0.7})))
+    dest = tmp_path / "trained"
+    target = ship.ship(seeds_run, dest=dest, workers=1, episodes=1, progress=False,
+                       case_globs=["positive/thesis_quintic/*"])
+    assert target == dest / "ppo_residual_conservative_SvDP-Positive-v0.zip"
+    assert shipped_agents(dest) == [target]
+    meta = json.loads(target.with_suffix(".json").read_text())
+    assert meta["shipped"]["seed"] == 1 and meta["shipped"]["validation_ratio"] == 0.7
+    assert meta["shipped"]["source"].endswith("seed_1/best_model.zip")
+    assert meta["shipped"]["trained_by"] == (runs[1] / "command.txt").read_text().strip()
+    assert meta["evaluation"]["nominal"]["mean"]["rms_velocity_error_mm_s"] > 0
+    report = json.loads((dest / target.stem / "benchmark.json").read_text())
+    assert set(report["policies"]) == {target.stem, "conservative", "high_performance"}
+    assert len(report["cases"]) == 4  # the quintic's four conditions only
+    assert "beat conservative in every case" in (dest / target.stem / "targets.md").read_text()
+    policy, _ = load_agent(target)
+    assert policy.action_repeat == 10
+
+
+def test_ship_refuses_a_summary_without_a_finished_seed(seeds_run, tmp_path):
+    summary = _summary({0: seeds_run / "seed_0"}, {})
+    (tmp_path / "summary.json").write_text(json.dumps(summary))
+    with pytest.raises(ValueError, match="no finished trial"):
+        ship.ship(tmp_path, dest=tmp_path / "trained")
+    with pytest.raises(ValueError, match="must hold a summary.json"):
+        ship.ship(tmp_path / "nowhere", dest=tmp_path / "trained")
+    assert ship.main([str(tmp_path / "nowhere")]) == 2
