@@ -64,5 +64,19 @@ common: &common
 
 default: *common
 svdp_gym/SvDP-Positive-v0: *common
-svdp_gym/SvDP-Negative-v0: *common
+# Negative: the agent does not see the reference position. With it, seed 0 learned a
+# position-dependent offset at rest (-0.27 of the servo range at 780 mm) that set the cascade
+# into a +-95 mm/s limit cycle before the fast validation stroke (60 mm/s rms there, best
+# validation-sample ratio 1.18, never below the conservative set); without it seeds 0 and 1
+# reached 0.70 and 0.74 (docs/agents.md, "Per direction").
+svdp_gym/SvDP-Negative-v0:
+  <<: *common
+  env_wrapper:
+    - agents.residual.ResidualWrapper:
+        baseline: conservative
+        residual_scale: [1.0, 0.0]
+        action_repeat: 10
+    - agents.residual.ObservationSubset:
+        keys: [reference_velocity, reference_acceleration, reference_velocity_preview_10ms,
+               reference_velocity_preview_25ms, reference_velocity_preview_50ms, reference_velocity_preview_100ms]
 svdp_gym/SvDP-Full-v0: *common
