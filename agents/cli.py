@@ -79,7 +79,7 @@ def parser(prog: str = PROG) -> argparse.ArgumentParser:
     ray.add_argument("--ray-cpus", type=int, default=None, help="CPUs of the --ray local instance (default: all)")
     ray.add_argument("--suite-episodes", type=int, default=None,
                      help="episodes per stochastic case of the suites (default 10; the report after a single "
-                          "training run: project.yaml test.seeds, 3)")
+                          "training run: project.yaml test.seeds, 10)")
     ray.add_argument("--suite-cases", nargs="+", default=None, metavar="GLOB",
                      help="only the suite cases matching these globs, e.g. '*/thesis_*/nominal'")
     ray.add_argument("--max-failures", type=int, default=2, help="restarts of a trial whose worker dies (default 2)")
