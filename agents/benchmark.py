@@ -1,7 +1,7 @@
 """Run the benchmark suites (:mod:`svdp_gym.benchmark`) on baselines and saved agents.
 
     python train.py --benchmark conservative high_performance               # the test suite
-    python train.py --benchmark agents/trained/sac_SvDP-Positive-v0.zip --suite validation --seeds 3
+    python train.py --benchmark agents/trained/legacy/sac_SvDP-Positive-v0.zip --suite validation --seeds 3
     python -m agents.benchmark --benchmark high_performance --cases 'positive/*' --out runs/hp
 
 A policy is a baseline name (``conservative``, ``high_performance``, ``blended``) or the path

@@ -273,7 +273,7 @@ def test_resolve_policy():
     assert resolve_policy("blended", "positive") is None
     assert resolve_policy("blended", "full").name == "blended"
     # an agent applies to the id it was trained on only (decided from its json, no model load)
-    assert resolve_policy(str(TRAINED_DIR / "sac_SvDP-Positive-v0.zip"), "negative") is None
+    assert resolve_policy(str(TRAINED_DIR / "legacy" / "sac_SvDP-Positive-v0.zip"), "negative") is None
     with pytest.raises(ValueError, match="direction"):
         resolve_policy("conservative", "sideways")
 
