@@ -12,7 +12,8 @@ in the choice), and writes into ``agents/trained/``:
   selection rule and every seed's validation and test aggregates with their spread;
 - ``<name>/benchmark.json`` (``.md``, ``.png``): the test suite of its direction with the
   conservative and high-performance baselines (and the blend on the full id);
-- ``<name>/targets.md`` and ``targets.json``: :mod:`agents.targets` on that report.
+- ``<name>/targets.md`` and ``targets.json``: :mod:`agents.targets` on that report;
+- ``<name>/seeds.md``: the run's summary (every seed's validation and test aggregates).
 
 ``<name>`` defaults to ``<algo>_residual_<baseline>_<env name>`` (``<algo>_<env name>`` without
 a residual).
@@ -49,6 +50,11 @@ def default_name(meta: Mapping[str, Any]) -> str:
     env_name = meta["env_id"].split("/")[-1]
     residual = meta.get("residual")
     return f"{meta['algo']}_residual_{residual}_{env_name}" if residual else f"{meta['algo']}_{env_name}"
+
+
+def _portable(text: str) -> str:
+    """``text`` without this machine's interpreter and working-directory paths."""
+    return text.replace(sys.executable, "python").replace(str(Path.cwd()) + "/", "")
 
 
 def _seed_figures(summary: Mapping[str, Any]) -> dict[str, Any]:
@@ -93,8 +99,8 @@ def ship(run_out: str | Path, name: str | None = None, dest: str | Path = TRAINE
     direction = meta["direction"]
     meta["label"] = f"{name} (shipped)"
     meta["shipped"] = {
-        "trained_by": command.read_text().strip() if command.is_file() else None,
-        "source": str(model), "seed": trial["seed"], "selection": SELECTION_RULE,
+        "trained_by": _portable(command.read_text().strip()) if command.is_file() else None,
+        "source": _portable(str(model)), "seed": trial["seed"], "selection": SELECTION_RULE,
         "validation_ratio": summary["validation"]["per_trial"][trial["name"]]["ratio"],
         "seeds": _seed_figures(summary),
         "test_report": f"{name}/benchmark.json",
@@ -104,8 +110,10 @@ def ship(run_out: str | Path, name: str | None = None, dest: str | Path = TRAINE
     meta["evaluation"] = {"nominal": {"env_id": meta["env_id"], "env_kwargs": {}, "seed": 0,
                                       **summarise(evaluate(policy, meta["env_id"], {}, 1, seed=0))}}
     write_json(dest / f"{name}.json", meta)
-    specs = {name: str(target), **{b: b for b in baselines_of(direction)}}
+    specs = {name: _portable(str(target)), **{b: b for b in baselines_of(direction)}}
     report = agents_benchmark.run(specs, dest / name, "test", episodes, case_globs, workers, progress, [direction])
+    if (run_out / "summary.md").is_file():
+        (dest / name / "seeds.md").write_text(_portable((run_out / "summary.md").read_text()))
     results = targets.check(report, name)
     (dest / name / "targets.md").write_text("".join(targets.markdown(r) for r in results))
     (dest / name / "targets.json").write_text(json.dumps(results, indent=2))
