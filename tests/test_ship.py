@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import sys
 
 import pytest
 
@@ -44,7 +45,9 @@ def test_ship_takes_the_lowest_validation_ratio_and_writes_the_reports(seeds_run
     meta = json.loads(target.with_suffix(".json").read_text())
     assert meta["shipped"]["seed"] == 1 and meta["shipped"]["validation_ratio"] == 0.7
     assert meta["shipped"]["source"].endswith("seed_1/best_model.zip")
-    assert meta["shipped"]["trained_by"] == (runs[1] / "command.txt").read_text().strip()
+    # the command as the seed's command.txt holds it, without this machine's interpreter path
+    assert meta["shipped"]["trained_by"] == ship._portable((runs[1] / "command.txt").read_text().strip())
+    assert not meta["shipped"]["trained_by"].startswith(sys.executable)
     assert meta["evaluation"]["nominal"]["mean"]["rms_velocity_error_mm_s"] > 0
     report = json.loads((dest / target.stem / "benchmark.json").read_text())
     assert set(report["policies"]) == {target.stem, "conservative", "high_performance"}
