@@ -6,13 +6,14 @@
   action (the baseline runs every 1 ms on the observation); :class:`ObservationSubset`: the
   agent sees some observation entries only; :class:`AgentPolicy` replays a trained agent
   (residual or not, on its entries) on a plain env for evaluation.
-- ``agents/trained/*.zip``: shipped models, each with ``<name>.json`` (metadata + evaluation);
+- ``agents/trained/*.zip``: shipped models, each with ``<name>.json`` (metadata + evaluation)
+  and ``<name>/`` (test-suite report and targets, written by :mod:`agents.ship`);
   :func:`load_agent` rebuilds the policy from the zip path alone, :func:`shipped_agents`
   lists them.
 
 Training, evaluation, the benchmark suites and the comparison live in
 :mod:`agents.training` (imports torch and stable-baselines3), :mod:`agents.evaluation`,
-:mod:`agents.benchmark` and :mod:`agents.compare`; :mod:`agents.cli` is the command line that
+:mod:`agents.benchmark`, :mod:`agents.compare`, :mod:`agents.targets` and :mod:`agents.ship`; :mod:`agents.cli` is the command line that
 ``train.py`` runs. See docs/agents.md.
 """
 from .config import ALGOS, ConfigError, build_env_kwargs, load_hyperparams, parse_kwargs
