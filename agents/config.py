@@ -59,7 +59,7 @@ UNSUPPORTED_ZOO_KEYS = ("vec_env_wrapper", "monitor_kwargs", "replay_buffer_clas
 RESIDUAL_WRAPPER = "agents.residual.ResidualWrapper"
 ENV_ID_OF = {direction: env_id for env_id, direction in ENV_IDS.items()}
 """Motion direction -> registered env id (the inverse of ``svdp_gym.constants.ENV_IDS``)."""
-DEFAULT_ALGO = "ppo"
+DEFAULT_ALGO = "sac"
 DEFAULT_ENV = ENV_ID_OF["positive"]
 TRAINING_ONLY_KWARGS = ("reward", "action_repeat", "trajectory")
 """Env kwargs that shape training only: evaluation runs the env at 1 ms with the default

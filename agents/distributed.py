@@ -710,7 +710,9 @@ def _evaluate_and_summarise(plan: Plan, trials: list[dict], validation: bm.Suite
                             "samples": [dict(s) for s in plan.samples]}
         summary["selection"] = _select(plan, trials, summary["validation"]["per_trial"], options.seeds)
         chosen = [t for t in finished if t["sample"] == summary["selection"]["sample"]]
-    test_report = run_suite_on_ray({bm.REFERENCE_POLICY: bm.REFERENCE_POLICY,
+    from .training import baselines_of  # the direction's baselines, so that a seed's report can ship as is
+
+    test_report = run_suite_on_ray({**{b: b for b in baselines_of(plan.base.direction)},
                                     **{t["name"]: str(selected_model(t["run_dir"])) for t in chosen}},
                                    test, progress=False)
     bm.write_report(test_report, plan.out / "benchmark_test")

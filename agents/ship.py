@@ -11,7 +11,8 @@ in the choice), and writes into ``agents/trained/``:
   metadata, the nominal evaluation on the thesis trajectory, the command that trained it, the
   selection rule and every seed's validation and test aggregates with their spread;
 - ``<name>/benchmark.json`` (``.md``, ``.png``): the test suite of its direction with the
-  conservative and high-performance baselines (and the blend on the full id);
+  conservative and high-performance baselines (and the blend on the full id): the run's own
+  test report restricted to the seed and the baselines where it holds them, else run anew;
 - ``<name>/targets.md`` and ``targets.json``: :mod:`agents.targets` on that report;
 - ``<name>/seeds.md``: the run's summary (every seed's validation and test aggregates).
 
@@ -26,6 +27,8 @@ import shutil
 import sys
 from pathlib import Path
 from typing import Any, Mapping, Sequence
+
+from svdp_gym import benchmark as bm
 
 from .config import ConfigError
 from .store import TRAINED_DIR, read_metadata, write_json
@@ -66,6 +69,22 @@ def _seed_figures(summary: Mapping[str, Any]) -> dict[str, Any]:
                                    for name, f in block.get("per_trial", {}).items()},
                       "over_seeds": block.get("over_trials")}
     return out
+
+
+def _reuse_test_report(run_out: Path, trial: str, name: str, spec: str, baselines: Sequence[str]) -> dict | None:
+    """The run's test report (``OUT/benchmark_test``) restricted to ``trial`` (renamed ``name``)
+    and the direction's baselines, or None where it lacks one of them. The aggregates stay
+    valid: each is the policy's own ratio to the conservative set."""
+    path = run_out / "benchmark_test" / "benchmark.json"
+    if not path.is_file():
+        return None
+    report = json.loads(path.read_text())
+    policies = report["policies"]
+    if trial not in policies or any(b not in policies for b in baselines):
+        return None
+    report["policies"] = {**{b: policies[b] for b in baselines}, name: {**policies[trial], "spec": spec}}
+    report.pop("verdict", None)
+    return report
 
 
 def ship(run_out: str | Path, name: str | None = None, dest: str | Path = TRAINED_DIR, workers: int | None = None,
@@ -110,8 +129,14 @@ def ship(run_out: str | Path, name: str | None = None, dest: str | Path = TRAINE
     meta["evaluation"] = {"nominal": {"env_id": meta["env_id"], "env_kwargs": {}, "seed": 0,
                                       **summarise(evaluate(policy, meta["env_id"], {}, 1, seed=0))}}
     write_json(dest / f"{name}.json", meta)
-    specs = {name: _portable(str(target)), **{b: b for b in baselines_of(direction)}}
-    report = agents_benchmark.run(specs, dest / name, "test", episodes, case_globs, workers, progress, [direction])
+    report = _reuse_test_report(run_out, trial["name"], name, _portable(str(target)), baselines_of(direction)) \
+        if episodes is None and case_globs is None else None
+    if report is None:
+        specs = {name: _portable(str(target)), **{b: b for b in baselines_of(direction)}}
+        report = agents_benchmark.run(specs, dest / name, "test", episodes, case_globs, workers, progress, [direction])
+    else:
+        bm.write_report(report, dest / name)
+        print(bm.markdown(report))
     if (run_out / "summary.md").is_file():
         (dest / name / "seeds.md").write_text(_portable((run_out / "summary.md").read_text()))
     results = targets.check(report, name)

@@ -133,7 +133,11 @@ def _apply_residual(wrappers: list[tuple[str, dict]], env_kwargs: dict[str, Any]
     between the env (plain RL) and the residual wrapper (which repeats itself). ``none`` also
     drops the observation subset (plain RL needs the measured signals)."""
     index = next((i for i, (p, _) in enumerate(wrappers) if p == RESIDUAL_WRAPPER), None)
-    if residual is not None and residual.lower() in ("none", "off", ""):
+    removing = residual is not None and residual.lower() in ("none", "off", "")
+    if residual_scale is not None and (removing or (index is None and residual is None)):
+        raise ConfigError("residual_scale needs a residual baseline (--residual conservative, "
+                          "high_performance or blended); this configuration has none")
+    if removing:
         if index is not None:  # plain RL: on the whole observation, at the wrapper's decision period
             _, kwargs = wrappers.pop(index)
             wrappers[:] = [(p, k) for p, k in wrappers if p != OBSERVATION_WRAPPER]

@@ -59,7 +59,7 @@ class RewardConfig:
     throttled_power_scale_w: float = 100.0
     """P_scale: throttled power (proportional + relief valves) at which the energy term reaches 0.
     A half-open valve at standstill throttles 23 W, the high-performance negative controller
-    11 W on average over its stroke (docs/reward.md)."""
+    11 W on average over its stroke (docs/environment.md, "Reward and cost")."""
     action_rate_weight: float = 0.1
     """w_u: share of the action-rate term (servo and spool chatter wear the drive)."""
     action_rate_scale_per_s: float = 100.0

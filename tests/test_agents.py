@@ -61,10 +61,12 @@ def test_hyperparams_are_zoo_entries(algo):
         assert hp["env_kwargs"]["sensor_noise"] is True
         if env_id == "default":
             continue
-        env = wrap(gym.make(env_id, **hp["env_kwargs"]), [next(iter(w.items())) for w in hp["env_wrapper"]])
+        env = wrap(gym.make(env_id, **hp["env_kwargs"]), [next(iter(w.items())) for w in hp.get("env_wrapper", [])])
         obs, _ = env.reset(seed=0)
-        # the reference entries only; the negative PPO entry leaves out the reference position
-        assert obs.shape == env.observation_space.shape == ((6,) if (algo, env_id) == ("ppo", NEG) else (7,))
+        # SAC: plain RL on the whole observation; PPO and TD3: the reference entries only, the
+        # negative PPO entry without the reference position
+        expected = {"sac": 16, "ppo": 6 if env_id == NEG else 7, "td3": 7}[algo]
+        assert obs.shape == env.observation_space.shape == (expected,)
         env.close()
 
 
@@ -253,20 +255,27 @@ def test_observation_subset_is_replayed_by_agent_policy():
 def test_resolve_config_reads_the_zoo_entry_and_the_command_line():
     from agents.training import resolve_config
 
-    config = resolve_config("sac", NEG, {"trajectory": "ramp", "action_repeat": 4})
+    config = resolve_config("ppo", NEG, {"trajectory": "ramp", "action_repeat": 4})
     assert (config.residual, config.residual_scale, config.action_repeat) == ("conservative", [1.0, 0.0], 4)
     assert "action_repeat" not in config.env_kwargs  # the residual wrapper repeats, the env runs at 1 ms
     assert config.env_kwargs["trajectory"] == "ramp" and config.env_kwargs["randomize"] is True
     assert config.hyperparams["gamma"] == 0.9 and "env_wrapper" not in config.hyperparams
-    assert config.hyperparams["policy_kwargs"] == "dict(net_arch=[64, 64])"  # reaches the constructor
+    # reaches the constructor
+    assert config.hyperparams["policy_kwargs"] == "dict(net_arch=[64, 64], log_std_init=-2.0)"
     assert config.eval_freq == config.n_timesteps // 8  # project.yaml n_evaluations
-    plain_rl = resolve_config("sac", NEG, residual="none", n_timesteps=10)
+    plain_sac = resolve_config("sac", NEG, {"trajectory": "ramp"}, n_timesteps=10)  # the default: plain SAC
+    assert (plain_sac.residual, plain_sac.observation_keys, plain_sac.action_repeat) == (None, None, 10)
+    assert plain_sac.env_kwargs["action_repeat"] == 10 and plain_sac.env_kwargs["trajectory"] == "ramp"
+    assert plain_sac.hyperparams["policy_kwargs"] == "dict(net_arch=[64, 64])" and plain_sac.n_timesteps == 10
+    plain_rl = resolve_config("ppo", NEG, residual="none", n_timesteps=10)
     assert (plain_rl.residual, plain_rl.observation_keys, plain_rl.action_repeat) == (None, None, 10)
     assert plain_rl.env_kwargs["action_repeat"] == 10 and plain_rl.n_timesteps == 10
     td3 = resolve_config("td3", NEG, residual="high_performance", residual_scale=[0.5])
     assert (td3.residual, td3.residual_scale, td3.action_noise) == ("high_performance", 0.5, {"type": "normal", "std": 0.2})
     with pytest.raises(ConfigError, match="residual_scale"):
-        resolve_config("sac", NEG, residual_scale=[-1.0])
+        resolve_config("ppo", NEG, residual_scale=[-1.0])
+    with pytest.raises(ConfigError, match="residual_scale needs a residual baseline"):
+        resolve_config("sac", NEG, residual_scale=[0.5])  # plain SAC: a scale would be ignored
 
 
 @pytest.mark.parametrize("env_kwargs,expected", [
@@ -365,7 +374,7 @@ def test_command_line_keeps_its_options():
         "--eval-seed", "--no-compare", "--no-progress-bar", "--threads", "--benchmark", "--suite", "--seeds",
         "--workers", "--tensorboard", "--suite-episodes", "--suite-cases"}
     assert parser().parse_args([]).directions == ["positive", "negative", "full"]
-    assert parser().parse_args([]).algo == "ppo"
+    assert parser().parse_args([]).algo == "sac"
 
 
 def _run(*args, timeout=600):
@@ -379,10 +388,8 @@ def test_short_training_run_writes_everything_and_reports(tmp_path):
     evaluations in the CSV and TensorBoard, the test report on one case, --evaluate reproducing
     the final evaluation."""
     out = tmp_path / "run"
-    # PPO learns in whole rollouts (n_steps): two rollouts of 512 make the 1024 steps
     proc = _run("--timesteps", "1024", "--seed", "3", "--out", str(out), "--no-progress-bar", "--checkpoint-freq", "512",
-                "--eval-freq", "512", "--tensorboard", str(tmp_path / "tb"), "--hyperparams", "n_steps=512",
-                "batch_size=256",
+                "--eval-freq", "512", "--tensorboard", str(tmp_path / "tb"),
                 "--suite-cases", "positive/thesis_quintic/nominal")
     assert proc.returncode == 0, proc.stderr[-3000:]
     for name in ("config.yaml", "command.txt", "seed.txt", "progress.csv", "evaluations.csv", "model.zip",
@@ -395,10 +402,10 @@ def test_short_training_run_writes_everything_and_reports(tmp_path):
     assert [int(r["timesteps"]) for r in rows] == [512, 1024] and float(rows[-1]["rms_velocity_error_ratio"]) > 0
     assert list((tmp_path / "tb" / "run").glob("events.out.tfevents.*"))
     meta = json.loads((out / "model.json").read_text())
-    assert (meta["residual"], meta["action_repeat"], meta["algo"]) == ("conservative", 10, "ppo")
-    assert len(meta["observation_keys"]) == 7
+    assert (meta["residual"], meta["action_repeat"], meta["algo"]) == (None, 10, "sac")  # plain SAC, 10 ms
+    assert meta["observation_keys"] is None  # the whole observation
     policy, _ = load_agent(out / "model.zip")
-    assert policy.baseline is not None and policy.action_repeat == 10
+    assert policy.baseline is None and policy.action_repeat == 10
     report = json.loads((out / "benchmark.json").read_text())
     assert report["suite"] == "test" and list(report["cases"]) == ["positive/thesis_quintic/nominal"]
     assert set(report["policies"]) == {"conservative", "high_performance", "agent"}
@@ -444,8 +451,8 @@ def test_compare_is_the_suite_report_of_baselines_and_shipped_agents(tmp_path):
 
 @pytest.mark.slow
 def test_rl_zoo_trains_from_the_projects_conf_file(tmp_path):
-    """rl-baselines3-zoo reads agents/hyperparams/sac.yaml as it is (env kwargs, residual and
-    observation wrappers) and trains 600 agent steps."""
+    """rl-baselines3-zoo reads agents/hyperparams/sac.yaml as it is (the env kwargs of the
+    default job: training distribution, 10 ms action repeat, reward scale) and trains 600 agent steps."""
     pytest.importorskip("rl_zoo3")
     proc = subprocess.run([sys.executable, "-m", "rl_zoo3.train", "--algo", "sac", "--env", POS, "--conf-file",
                            "agents/hyperparams/sac.yaml", "--gym-packages", "svdp_gym", "-n", "600", "--eval-freq",
@@ -457,7 +464,7 @@ def test_rl_zoo_trains_from_the_projects_conf_file(tmp_path):
     from stable_baselines3 import SAC
 
     model = SAC.load(run_dir / "svdp_gym-SvDP-Positive-v0.zip", device="cpu")
-    assert model.observation_space.shape == (7,) and model.num_timesteps == 600
+    assert model.observation_space.shape == (16,) and model.num_timesteps == 600
 
 
 @pytest.mark.slow

@@ -1,17 +1,27 @@
 # SAC hyperparameters for the SvDP envs, in rl-baselines3-zoo's schema: one complete entry per
 # env id (`default` for any other id), sharing their common part through the `&common` anchor.
-#   python train.py --algo sac
+#   python train.py                                                  # the default job (SAC)
 #   python -m rl_zoo3.train --algo sac --env svdp_gym/SvDP-Positive-v0 \
 #       --conf-file agents/hyperparams/sac.yaml --gym-packages svdp_gym
 # train.py's own settings (periodic evaluation on the validation suite, checkpoints, the test
-# report) are in project.yaml, which the zoo does not read.
+# report) are in project.yaml, which the zoo does not read. docs/agents.md explains each choice
+# and the experiments behind it.
 #
-# The setup of the default job (ppo.yaml: residual feed-forward on the conservative set, the
-# agent seeing the reference only, domain randomisation; the comments there say why) with SAC.
-# Not the default: 10k steps of this entry reached 0.92 of the conservative set's rms velocity
-# error on the positive validation cases (2.53 with gamma 0.8, lr 1e-3 and one gradient step
-# per agent step), where PPO with gSDE reached 0.41-0.71 in 60k steps of about the same wall
-# time (docs/agents.md, "Choosing the default").
+# The default job: plain SAC on the whole observation, deciding every 10 ms.
+# - env_kwargs: domain randomisation. Every episode draws a new reference (trajectory: random,
+#   svdp_gym.references), new plant parameters (randomize) and noisy position sensing with the
+#   SA2 velocity estimate (sensor_noise), so that the agent learns the distribution, not one
+#   trajectory. action_repeat 10: the env holds the agent's action for 10 control periods.
+#   reward: velocity_error_scale_m_s 0.03 (env default 0.1 m/s) so that the conservative set's
+#   8-50 mm/s errors cost 7-100 % of the tracking term instead of 1-25 %; the other terms are the
+#   env's (position, throttled energy, action rate: without them the agent throttled 677-893 J
+#   on the validation sample and lost the position by 69 mm, docs/agents.md, "Reward weights").
+# - The agent commands servo and valve itself: no residual, no observation subset. On the
+#   positive validation suite 30k steps of this entry reached 0.259 / 0.186 (seeds 0 / 1) of the
+#   conservative set's rms velocity error, the high-performance set 0.377 and the residual PPO
+#   feed-forward (ppo.yaml) 0.33-0.41 after 80-100k steps; on the negative id it holds the 25 bar
+#   limit, which the residual agents leave to the conservative pressure loop (docs/agents.md,
+#   "Plain SAC").
 common: &common
   n_timesteps: 30000
   policy: MlpPolicy
@@ -23,16 +33,9 @@ common: &common
     trajectory: random
     randomize: true
     sensor_noise: true
+    action_repeat: 10
     reward:
       velocity_error_scale_m_s: 0.03
-  env_wrapper:
-    - agents.residual.ResidualWrapper:
-        baseline: conservative
-        residual_scale: [1.0, 0.0]
-        action_repeat: 10
-    - agents.residual.ObservationSubset:
-        keys: [reference_position, reference_velocity, reference_acceleration, reference_velocity_preview_10ms,
-               reference_velocity_preview_25ms, reference_velocity_preview_50ms, reference_velocity_preview_100ms]
   policy_kwargs: "dict(net_arch=[64, 64])"
   learning_rate: 0.0003
   buffer_size: 100000
