@@ -629,7 +629,8 @@ def _trial_entry(plan: Plan, result) -> dict[str, Any]:
     finished = bool(metrics.get("finished")) and (run_dir / "model.zip").exists()
     status = "finished" if finished else ("error" if result.error else "stopped by the scheduler")
     return {"name": plan.name(sample, seed), "sample": sample, "seed": seed, "run_dir": str(run_dir),
-            "status": status, "model": str(selected_model(run_dir)) if finished else None, "error": None if result.error is None else str(result.error).splitlines()[0],
+            "status": status, "model": str(selected_model(run_dir)) if finished else None,
+            "error": None if result.error is None else str(result.error).splitlines()[0],
             "timesteps": metrics.get("timesteps"), "attempts": len(attempts), "retried": len(attempts) > 1,
             "resumed_from_timesteps": [a["resumed_from_timesteps"] for a in attempts[1:]],
             "node_ids": sorted({a["node_id"] for a in attempts}), "pids": [a["pid"] for a in attempts],
