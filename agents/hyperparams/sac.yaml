@@ -49,5 +49,13 @@ common: &common
 
 default: *common
 svdp_gym/SvDP-Positive-v0: *common
-svdp_gym/SvDP-Negative-v0: *common
-svdp_gym/SvDP-Full-v0: *common
+# Negative and full: 60k steps. At 30k the validation sample stood at 0.527 / 2.83 (negative,
+# seeds 0 / 1) and 2.07 / 0.90 / 2.30 (full, seeds 0-2): most of these runs drop below the
+# conservative set only between 20k and 45k steps; at 60k the best-model ratios were
+# 0.340 / 0.980 / 0.350 and 0.469 / 0.757 / 2.19.
+svdp_gym/SvDP-Negative-v0:
+  <<: *common
+  n_timesteps: 60000
+svdp_gym/SvDP-Full-v0:
+  <<: *common
+  n_timesteps: 60000
