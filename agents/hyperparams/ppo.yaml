@@ -1,13 +1,14 @@
 # PPO hyperparameters for the SvDP envs, in rl-baselines3-zoo's schema: one complete entry per
 # env id (`default` for any other id), sharing their common part through the `&common` anchor.
-#   python train.py                                                  # the default job (PPO)
+#   python train.py --algo ppo                                       # the residual alternative
 #   python -m rl_zoo3.train --algo ppo --env svdp_gym/SvDP-Positive-v0 \
 #       --conf-file agents/hyperparams/ppo.yaml --gym-packages svdp_gym
 # train.py's own settings (periodic evaluation on the validation suite, checkpoints, the test
 # report) are in project.yaml, which the zoo does not read. docs/agents.md explains each choice
 # and the experiments behind it.
 #
-# The default job: residual RL on the conservative set, learning a feed-forward.
+# The residual job (the default until plain SAC, sac.yaml, did better on the validation
+# suite): residual RL on the conservative set, learning a feed-forward.
 # - env_kwargs: domain randomisation. Every episode draws a new reference (trajectory: random,
 #   svdp_gym.references), new plant parameters (randomize) and noisy position sensing with the
 #   SA2 velocity estimate (sensor_noise), so that the agent learns the distribution, not one
