@@ -10,8 +10,6 @@ import pytest
 from agents import ship
 from agents.store import load_agent, shipped_agents
 
-pytestmark = pytest.mark.slow
-
 
 def _summary(runs, ratios):
     trials = [{"name": f"seed_{s}", "seed": s, "run_dir": str(d), "status": "finished"} for s, d in runs.items()]
@@ -34,6 +32,7 @@ def seeds_run(tmp_path_factory):
     return root
 
 
+@pytest.mark.slow
 def test_ship_takes_the_lowest_validation_ratio_and_writes_the_reports(seeds_run, tmp_path):
     runs = {0: seeds_run / "seed_0", 1: seeds_run / "seed_1"}
     (seeds_run / "summary.json").write_text(json.dumps(_summary(runs, {0: 0.9, 1: 0.7})))
@@ -57,6 +56,7 @@ def test_ship_takes_the_lowest_validation_ratio_and_writes_the_reports(seeds_run
     assert policy.action_repeat == 10
 
 
+@pytest.mark.slow
 def test_ship_refuses_a_summary_without_a_finished_seed(seeds_run, tmp_path):
     summary = _summary({0: seeds_run / "seed_0"}, {})
     (tmp_path / "summary.json").write_text(json.dumps(summary))
@@ -65,3 +65,22 @@ def test_ship_refuses_a_summary_without_a_finished_seed(seeds_run, tmp_path):
     with pytest.raises(ValueError, match="must hold a summary.json"):
         ship.ship(tmp_path / "nowhere", dest=tmp_path / "trained")
     assert ship.main([str(tmp_path / "nowhere")]) == 2
+
+
+def test_the_runs_test_report_is_reused_for_the_chosen_seed(tmp_path):
+    """ship takes the chosen seed's episodes and the baselines from OUT/benchmark_test as they are."""
+    from tests.test_targets import CASES, _report
+
+    report = _report({"conservative": {c: (10.0, 0.0, 0.0) for c in CASES},
+                      "high_performance": {c: (2.0, 0.0, 0.0) for c in CASES},
+                      "agent": {c: (1.0, 0.0, 0.0) for c in CASES}})
+    report["policies"]["seed_1"] = report["policies"].pop("agent")
+    (tmp_path / "benchmark_test").mkdir()
+    (tmp_path / "benchmark_test" / "benchmark.json").write_text(json.dumps(report))
+    reused = ship._reuse_test_report(tmp_path, "seed_1", "sac_x", "agents/trained/sac_x.zip",
+                                     ["conservative", "high_performance"])
+    assert list(reused["policies"]) == ["conservative", "high_performance", "sac_x"]
+    assert reused["policies"]["sac_x"]["spec"] == "agents/trained/sac_x.zip"
+    assert reused["policies"]["sac_x"]["aggregate"] == report["policies"]["seed_1"]["aggregate"]
+    assert ship._reuse_test_report(tmp_path, "seed_1", "x", "x.zip", ["conservative", "blended"]) is None
+    assert ship._reuse_test_report(tmp_path, "seed_0", "x", "x.zip", ["conservative"]) is None
