@@ -156,7 +156,7 @@ def markdown(result: Mapping) -> str:
         f"| beat {hp} on the sensor-noise aggregate | {mark[n['met']]} | {_ratio(n['ratio'])} of {hp} "
         f"({n['cases']} cases) |",
         f"| within {NOMINAL_FACTOR}x of {hp} on every nominal case | {mark[w['met']]} | {w['cases_within']} of "
-        f"{w['cases']}; worst {w['worst_ratio']:.2f}x ({w['worst_case']}) |",
+        f"{w['cases']}" + (f"; worst {w['worst_ratio']:.2f}x ({w['worst_case']})" if w["worst_case"] else "") + " |",
         f"| stretch: beat {hp} on the nominal aggregate | {mark[s['met']]} | {_ratio(s['ratio'])} of {hp} |",
         f"| time above 25 bar at most {hp}'s | {mark[lim['met']]} | {lim['cases_ok']} of {lim['cases']} cases |",
         f"| valve-throttled energy at most {hp}'s + 50 % | {mark[e['met']]} | {e['cases_ok']} of {e['cases']} cases |",

@@ -77,3 +77,12 @@ def test_command_line_prints_the_table_and_refuses_a_missing_agent(tmp_path, cap
     assert json.loads((tmp_path / "targets.json").read_text())[0]["agent"] == "agent"
     assert targets.main([str(path), "--agent", "nope"]) == 2
     assert "'nope' is not in the report" in capsys.readouterr().err
+
+
+def test_a_report_without_nominal_cases_still_prints():
+    figures = {"conservative": _uniform(10.0), "high_performance": _uniform(2.0), "agent": _uniform(1.0)}
+    report = _report(figures)
+    report["cases"].pop("positive/thesis_quintic/nominal")
+    [result] = targets.check(report)
+    assert result["targets"]["within_1.5x_hp_every_nominal_case"]["cases"] == 0
+    assert "| 0 of 0 |" in targets.markdown(result)
