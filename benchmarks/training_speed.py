@@ -171,20 +171,11 @@ def _yaml(algo: str, env_id: str) -> dict[str, Any]:
 
 
 def env_wrappers(value: Any) -> tuple[tuple[str, dict[str, Any]], ...]:
-    """The zoo's ``env_wrapper`` (a class path, ``{path: kwargs}``, or a list of them) as pairs."""
-    if not value:
-        return ()
-    items = value if isinstance(value, list) else [value]
-    out = []
-    for item in items:
-        if isinstance(item, str):
-            out.append((item, {}))
-        elif isinstance(item, dict) and len(item) == 1:
-            (path, kwargs), = item.items()
-            out.append((str(path), dict(kwargs or {})))
-        else:
-            raise ValueError(f"env_wrapper entries must be a class path or {{path: kwargs}}, got {item!r}")
-    return tuple(out)
+    """The zoo's ``env_wrapper`` (a class path, ``{path: kwargs}``, or a list of them) as pairs,
+    parsed as train.py parses it."""
+    from agents.config import class_entries
+
+    return tuple(class_entries(value or None, "env_wrapper"))
 
 
 def shipped_sac(env_id: str) -> dict[str, Any]:
