@@ -21,13 +21,13 @@ def _summary(runs, ratios):
 
 @pytest.fixture(scope="module")
 def seeds_run(tmp_path_factory):
-    """Two seed folders of one real short PPO run (as the Ray seeds path writes them)."""
+    """Two seed folders of one real short run of the default job (as the Ray seeds path writes them)."""
     import train
 
     root = tmp_path_factory.mktemp("seeds")
     first = root / "seed_0"
     assert train.main(["--timesteps", "256", "--seed", "0", "--out", str(first), "--no-progress-bar",
-                       "--no-compare", "--eval-freq", "256", "--hyperparams", "n_steps=256", "batch_size=128"]) == 0
+                       "--no-compare", "--eval-freq", "256", "--hyperparams", "learning_starts=64"]) == 0
     shutil.copytree(first, root / "seed_1")
     return root
 
@@ -39,11 +39,13 @@ def test_ship_takes_the_lowest_validation_ratio_and_writes_the_reports(seeds_run
     dest = tmp_path / "trained"
     target = ship.ship(seeds_run, dest=dest, workers=1, episodes=1, progress=False,
                        case_globs=["positive/thesis_quintic/*"])
-    assert target == dest / "ppo_residual_conservative_SvDP-Positive-v0.zip"
+    assert target == dest / "sac_SvDP-Positive-v0.zip"  # plain SAC: no residual in the name
     assert shipped_agents(dest) == [target]
     meta = json.loads(target.with_suffix(".json").read_text())
     assert meta["shipped"]["seed"] == 1 and meta["shipped"]["validation_ratio"] == 0.7
-    assert meta["shipped"]["source"].endswith("seed_1/best_model.zip")
+    from agents.distributed import selected_model
+
+    assert meta["shipped"]["source"] == ship._portable(str(selected_model(runs[1])))  # seed 1's selected model
     # the command as the seed's command.txt holds it, without this machine's interpreter path
     assert meta["shipped"]["trained_by"] == ship._portable((runs[1] / "command.txt").read_text().strip())
     assert not meta["shipped"]["trained_by"].startswith(sys.executable)
