@@ -309,7 +309,8 @@ def test_periodic_evaluation_logs_the_validation_sample_and_keeps_the_best_model
     from agents.training import PeriodicEvaluation, build_model, make_logger, make_training_env, resolve_config
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    config = resolve_config("sac", NEG, {"sensor_noise": False, "randomize": False}, n_timesteps=10)
+    # the residual job (ppo.yaml): an untrained actor sits on the conservative set
+    config = resolve_config("ppo", NEG, {"sensor_noise": False, "randomize": False}, n_timesteps=10)
     config = dataclasses.replace(config, validation={"trajectories": ["thesis_quintic"], "seeds": 1})
     model = build_model(config, DummyVecEnv([lambda: make_training_env(config, 0)]))
     for name, limit in (("strict", (-1.0, -1.0)), ("loose", (math.inf, math.inf))):
