@@ -80,13 +80,22 @@ def check_specs(specs: Sequence[str]) -> dict[str, str]:
 
 def run(specs: Mapping[str, Any], out: Path, suite: str = "test", seeds: int | None = None,
         case_globs: Sequence[str] | None = None, workers: int | None = None, progress: bool = True,
-        directions: Sequence[str] | None = None) -> dict:
+        directions: Sequence[str] | None = None, ray_address: str | None = None) -> dict:
     """Run ``specs`` (name -> spec) on the suite (optionally a subset of its cases, see
-    :func:`select_cases`), write the report into ``out`` and print its tables; returns the report."""
+    :func:`select_cases`), write the report into ``out`` and print its tables; returns the report.
+    ``ray_address``: the episodes run as Ray tasks there (:func:`agents.distributed.run_suite_on_ray`,
+    the same report) instead of in a process pool."""
     the_suite = select_cases(bm.get_suite(suite, seeds), case_globs, directions)
     print(f"{the_suite.name} suite: {len(the_suite.cases)} cases, {the_suite.episodes()} episodes per policy, "
-          f"{len(specs)} policies", flush=True)
-    report = bm.run_suite(dict(specs), the_suite, workers=workers, progress=progress, resolver=RESOLVER)
+          f"{len(specs)} policies" + (f", on Ray ({ray_address})" if ray_address else ""), flush=True)
+    if ray_address:
+        if workers is not None:
+            raise ValueError("--workers sets the process pool; with --ray the cluster's CPUs run the episodes")
+        from .distributed import run_suite_on_ray  # Ray loads here only
+
+        report = run_suite_on_ray(dict(specs), the_suite, progress=progress, address=ray_address)
+    else:
+        report = bm.run_suite(dict(specs), the_suite, workers=workers, progress=progress, resolver=RESOLVER)
     paths = bm.write_report(report, out)
     print(bm.markdown(report))
     print("wrote " + ", ".join(str(p) for p in paths.values()), flush=True)
@@ -107,6 +116,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, help="output directory (default runs/benchmark_<suite>)")
     p.add_argument("--workers", type=int, default=None, help="worker processes (default: all available cores)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--ray", default=None, metavar="ADDRESS",
+                   help="run the episodes on Ray: local, auto or ray://host:port (needs the distributed extra)")
     return p
 
 
@@ -116,7 +127,8 @@ def main(argv: Sequence[str] | None = None, prog: str = "agents.benchmark") -> i
     try:
         specs = check_specs(args.benchmark)
         out = Path(args.out) if args.out else Path("runs") / f"benchmark_{args.suite}"
-        run(specs, out, args.suite, args.seeds, args.cases, args.workers, progress=not args.no_progress)
+        run(specs, out, args.suite, args.seeds, args.cases, args.workers, progress=not args.no_progress,
+            ray_address=args.ray)
     except ValueError as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2

@@ -73,7 +73,8 @@ def parser(prog: str = PROG) -> argparse.ArgumentParser:
                      help="train one run per seed as Ray Tune trials; with --benchmark / --compare: N episodes "
                           "per stochastic case (default 10)")
     ray.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
-                     help="local (default: an embedded instance), auto or ray://host:port (an existing cluster)")
+                     help="local (default: an embedded instance), auto or ray://host:port (an existing cluster); "
+                          "with --benchmark: run the suite's episodes as Ray tasks")
     ray.add_argument("--sweep", default=None, metavar="FILE", help="YAML search space: ASHA on the validation suite")
     ray.add_argument("--cpus-per-trial", type=int, default=1, help="CPUs (and threads) of each trial (default 1)")
     ray.add_argument("--ray-cpus", type=int, default=None, help="CPUs of the --ray local instance (default: all)")
@@ -126,6 +127,8 @@ def run_benchmark(args: argparse.Namespace) -> int:
         argv += ["--workers", str(args.workers)]
     if args.no_progress_bar:
         argv.append("--no-progress")
+    if args.ray:
+        argv += ["--ray", args.ray]
     return benchmark.main(argv, prog=f"{PROG}")
 
 
@@ -175,8 +178,10 @@ def main(argv: list[str] | None = None, prog: str = PROG) -> int:
                                        ("--compare", args.compare)) if on]
         if len(modes) > 1:
             raise ConfigError(f"{' and '.join(modes)} are exclusive")
-        if (args.sweep or args.ray or (args.seeds and not (args.benchmark or args.compare))) and modes:
-            raise ConfigError(f"--seeds K,K,..., --sweep and --ray go with training, not with {modes[0]}")
+        ray_here = args.ray and modes != ["--benchmark"]  # --benchmark --ray: the suite's episodes on Ray
+        if (args.sweep or ray_here or (args.seeds and not (args.benchmark or args.compare))) and modes:
+            raise ConfigError(f"--seeds K,K,..., --sweep and --ray go with training (--ray also with --benchmark), "
+                              f"not with {modes[0]}")
         if args.evaluate is not None:
             return run_evaluate(args)
         if args.benchmark:

@@ -225,6 +225,24 @@ def test_benchmark_on_ray_matches_the_process_pool(local_ray):
     assert [e["seed"] for e in randomized["episodes"]] == [1_000_000, 1_000_001]
 
 
+@pytest.mark.slow
+def test_benchmark_command_runs_on_ray(tmp_path, capsys):
+    """train.py --benchmark ... --ray: the suite's episodes as Ray tasks, the process pool's report."""
+    import train
+
+    cases = ["positive/thesis_quintic/nominal", "positive/thesis_ramp/randomize"]
+    common = ["--benchmark", "conservative", "high_performance", "--suite", "validation", "--seeds", "2",
+              "--suite-cases", *cases, "--no-progress-bar"]
+    assert train.main([*common, "--ray", "--out", str(tmp_path / "ray")]) == 0
+    assert "on Ray (local)" in capsys.readouterr().out
+    assert not ray.is_initialized()  # the embedded instance it started is shut down again
+    assert train.main([*common, "--workers", "2", "--out", str(tmp_path / "pool")]) == 0
+    on_ray, pooled = (json.loads((tmp_path / d / "benchmark.json").read_text()) for d in ("ray", "pool"))
+    assert json.dumps(on_ray, sort_keys=True) == json.dumps(pooled, sort_keys=True)
+    assert train.main([*common, "--ray", "--workers", "2", "--out", str(tmp_path / "x")]) == 2
+    assert "--workers sets the process pool" in capsys.readouterr().err
+
+
 def test_chunks_deal_every_episode_once():
     suite = dist.suite_subset("test", "negative", [], 3)
     chunks = dist._chunks(suite, 4)
