@@ -13,8 +13,8 @@
 
 Training, evaluation, the benchmark suites and the comparison live in
 :mod:`agents.training` (imports torch and stable-baselines3), :mod:`agents.evaluation`,
-:mod:`agents.benchmark`, :mod:`agents.compare`, :mod:`agents.targets` and :mod:`agents.ship`; :mod:`agents.cli` is the command line that
-``train.py`` runs. See docs/agents.md.
+:mod:`agents.benchmark`, :mod:`agents.compare`, :mod:`agents.targets` and :mod:`agents.ship`;
+:mod:`agents.cli` is the command line that ``train.py`` runs. See docs/agents.md.
 """
 from .config import ALGOS, ConfigError, build_env_kwargs, load_hyperparams, parse_kwargs
 from .residual import AgentPolicy, ObservationSubset, ResidualWrapper, compose

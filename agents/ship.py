@@ -124,8 +124,7 @@ def ship(run_out: str | Path, name: str | None = None, dest: str | Path = TRAINE
         "seeds": _seed_figures(summary),
         "test_report": f"{name}/benchmark.json",
     }
-    write_json(dest / f"{name}.json", meta)
-    policy, _ = load_agent(target)
+    policy, _ = load_agent(model)  # the same model, with the run's metadata beside it
     meta["evaluation"] = {"nominal": {"env_id": meta["env_id"], "env_kwargs": {}, "seed": 0,
                                       **summarise(evaluate(policy, meta["env_id"], {}, 1, seed=0))}}
     write_json(dest / f"{name}.json", meta)
@@ -140,9 +139,10 @@ def ship(run_out: str | Path, name: str | None = None, dest: str | Path = TRAINE
     if (run_out / "summary.md").is_file():
         (dest / name / "seeds.md").write_text(_portable((run_out / "summary.md").read_text()))
     results = targets.check(report, name)
-    (dest / name / "targets.md").write_text("".join(targets.markdown(r) for r in results))
+    table = "".join(targets.markdown(r) for r in results)
+    (dest / name / "targets.md").write_text(table)
     (dest / name / "targets.json").write_text(json.dumps(results, indent=2))
-    print("".join(targets.markdown(r) for r in results))
+    print(table)
     print(f"shipped {target} (seed {trial['seed']}, validation ratio {meta['shipped']['validation_ratio']:.3f})")
     return target
 
