@@ -1,4 +1,4 @@
-"""Run the benchmark suites (:mod:`svdp_gym.benchmark`) on baselines and saved agents.
+"""Run the benchmark suites (:mod:`svdp_gym.protocol`) on baselines and saved agents.
 
     python train.py --benchmark conservative high_performance               # the test suite
     python train.py --benchmark agents/trained/legacy/sac_SvDP-Positive-v0.zip --suite validation --seeds 3
@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import baselines  # imported here, so that the forked benchmark workers inherit it (scipy takes seconds)
-from svdp_gym import benchmark as bm
+from svdp_gym import protocol as bm
 from svdp_gym.constants import ENV_IDS
 
 RESOLVER = "agents.benchmark:resolve_policy"

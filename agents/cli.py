@@ -9,7 +9,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from svdp_gym.trajectories import KINDS
+from svdp_gym.task.trajectories import KINDS
 
 from .config import ALGOS, DEFAULT_ALGO, DEFAULT_ENV, ENV_ID_OF, ConfigError, direction_of, parse_kwargs
 from .evaluation import evaluate_spec

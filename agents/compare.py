@@ -13,8 +13,8 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any, Sequence
 
-from svdp_gym.evaluation import evaluate, plot_traces
-from svdp_gym.trajectories import KINDS
+from svdp_gym.protocol.rollout import evaluate, plot_traces
+from svdp_gym.task.trajectories import KINDS
 
 from .config import ENV_ID_OF, ConfigError
 from .store import read_metadata, shipped_agents

@@ -45,7 +45,7 @@ from typing import Any
 
 import yaml
 
-from svdp_gym.constants import ENV_IDS
+from svdp_gym.constants import ENV_ID_OF, ENV_IDS
 
 HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
 PROJECT_FILE = "project.yaml"
@@ -57,8 +57,6 @@ ZOO_KEYS = ("n_timesteps", "n_envs", "normalize", "env_wrapper", "callback", "fr
 ``policy_kwargs`` included) go to the SB3 constructor."""
 UNSUPPORTED_ZOO_KEYS = ("vec_env_wrapper", "monitor_kwargs", "replay_buffer_class")
 RESIDUAL_WRAPPER = "agents.residual.ResidualWrapper"
-ENV_ID_OF = {direction: env_id for env_id, direction in ENV_IDS.items()}
-"""Motion direction -> registered env id (the inverse of ``svdp_gym.constants.ENV_IDS``)."""
 DEFAULT_ALGO = "sac"
 DEFAULT_ENV = ENV_ID_OF["positive"]
 TRAINING_ONLY_KWARGS = ("reward", "action_repeat", "trajectory")
@@ -204,9 +202,9 @@ def parse_kwargs(items: list[str] | None, what: str = "env kwarg") -> dict[str, 
 
 def build_env_kwargs(kwargs: dict[str, Any]) -> dict[str, Any]:
     """Plain (YAML / JSON) env kwargs -> the objects ``SvdpEnv`` takes (checked here, for a clear error)."""
-    from svdp_gym.parameters import RandomizationRanges, SvdpParameters
-    from svdp_gym.reward import RewardConfig
-    from svdp_gym.sensors import SensorConfig
+    from svdp_gym.plant.parameters import RandomizationRanges, SvdpParameters
+    from svdp_gym.task.reward import RewardConfig
+    from svdp_gym.task.sensors import SensorConfig
 
     classes = {"reward": RewardConfig, "sensor_noise": SensorConfig, "randomize": RandomizationRanges,
                "params": SvdpParameters}

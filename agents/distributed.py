@@ -14,7 +14,7 @@ compares. A trial whose worker dies is restarted from its last checkpoint
 (``FailureConfig(max_failures=...)``); each start is logged in the run folder's ``attempts.jsonl``,
 each report Tune has taken (with its checkpoint) in ``tune_reports.jsonl``.
 
-Afterwards the driver runs the benchmark suites (:mod:`svdp_gym.benchmark`) restricted to the
+Afterwards the driver runs the benchmark suites (:mod:`svdp_gym.protocol`) restricted to the
 trained direction (and ``--suite-cases``) on Ray: the validation suite on every finished trial,
 the test suite on every seed (a sweep: on the seeds of the sample selected on the validation
 suite only) and writes ``OUT/summary.json`` / ``summary.md`` and the suites' reports
@@ -42,7 +42,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable, Iterable, Mapping, Sequence
 
-from svdp_gym import benchmark as bm
+from svdp_gym import protocol as bm
 
 from .config import ConfigError
 from .store import plain, write_json
@@ -136,7 +136,7 @@ Episodes = dict[tuple[str, int], "dict[str, float] | None"]
 
 
 def episodes_of(report: Mapping, name: str) -> Episodes:
-    """The per-episode metrics of policy ``name`` in a :func:`svdp_gym.benchmark.run_suite` report."""
+    """The per-episode metrics of policy ``name`` in a :func:`svdp_gym.protocol.run_suite` report."""
     out: Episodes = {}
     for case, entry in report["policies"][name]["cases"].items():
         seeds = report["cases"][case]["seeds"]
@@ -149,7 +149,7 @@ def episodes_of(report: Mapping, name: str) -> Episodes:
 
 def combine(suite: bm.Suite, policies: Sequence[tuple[str, Any, Episodes]], *, reference: str = bm.REFERENCE_POLICY,
             n_resamples: int = bm.BOOTSTRAP_RESAMPLES) -> dict:
-    """One report (:func:`svdp_gym.benchmark.build_report`) of (name, spec, episodes) run separately."""
+    """One report (:func:`svdp_gym.protocol.build_report`) of (name, spec, episodes) run separately."""
     named = [(name, spec) for name, spec, _ in policies]
     results = {(p, c, s): episodes[(case.name, s)] for p, (_, _, episodes) in enumerate(policies)
                for c, case in enumerate(suite.cases) for s in case.seeds}
@@ -194,7 +194,7 @@ def run_suite_on_ray(policy_specs: Mapping[str, Any] | Sequence[Any], suite: str
                      seeds: int | None = None, progress: bool = True, *, resolver: str | Callable = RESOLVER,
                      reference: str = bm.REFERENCE_POLICY, n_resamples: int = bm.BOOTSTRAP_RESAMPLES,
                      address: str | None = None, chunks_per_cpu: int = 2) -> dict:
-    """:func:`svdp_gym.benchmark.run_suite` with the episodes spread over the Ray cluster as tasks.
+    """:func:`svdp_gym.protocol.run_suite` with the episodes spread over the Ray cluster as tasks.
 
     Each task runs a share of one policy's episodes (longest first, about ``chunks_per_cpu`` tasks
     per cluster CPU and policy) through ``run_suite(..., workers=1)``, the runner the process
@@ -747,7 +747,7 @@ def _fmt(stat: Mapping | None, digits: int = 3) -> str:
 
 
 def summary_markdown(summary: Mapping) -> str:
-    from svdp_gym.evaluation import format_table
+    from svdp_gym.protocol.rollout import format_table
 
     lines = [f"# Distributed run: {summary['algo']} on {summary['env_id']}, {summary['n_timesteps']} steps "
              f"({summary['mode']})", "",

@@ -1,6 +1,6 @@
 """Evaluate one policy, a saved agent or a baseline, on any env variant (``train.py --evaluate``).
 
-Agents and baselines go through the same :func:`svdp_gym.evaluation.evaluate`, so their
+Agents and baselines go through the same :func:`svdp_gym.protocol.rollout.evaluate`, so their
 figures compare directly; the metrics are the env's own ``episode_metrics``.
 """
 from __future__ import annotations
@@ -14,7 +14,7 @@ from typing import Any
 
 import baselines
 from svdp_gym.constants import PRESSURE_LIMIT_BAR
-from svdp_gym.evaluation import EvaluationResult, evaluate, format_table, plot_traces
+from svdp_gym.protocol.rollout import EvaluationResult, evaluate, format_table, plot_traces
 
 from .config import (DEFAULT_ENV, ConfigError, build_env_kwargs, check_baseline, check_env, direction_of,
                      evaluation_kwargs)

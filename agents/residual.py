@@ -22,13 +22,13 @@ action) and, on termination, ``-ceil(remaining periods / action_repeat)`` as the
 
 :class:`AgentPolicy` replays exactly this at evaluation time on a plain ``action_repeat=1``
 env (the agent is queried every ``action_repeat``-th call and its action held), so a trained
-agent, residual or not, is evaluated by the same :func:`svdp_gym.evaluation.evaluate` as the
+agent, residual or not, is evaluated by the same :func:`svdp_gym.protocol.rollout.evaluate` as the
 baselines, on the same env configuration and with 1 ms traces.
 
 Observed entries
 ----------------
 :class:`ObservationSubset` (outside the residual wrapper) shows the agent only some entries
-of the observation, by name (``svdp_gym.observation.NAMES``); the baseline underneath still
+of the observation, by name (``svdp_gym.task.observation.NAMES``); the baseline underneath still
 reads all of them. With the reference entries only (position, velocity, acceleration and
 the velocity previews) the agent is a learned feed-forward: it cannot react to the sensor
 noise, while the baseline's feedback handles the plant. :class:`AgentPolicy` selects the
@@ -142,7 +142,7 @@ class ResidualWrapper(gym.Wrapper):
 
 def observation_indices(keys: Sequence[str] | None) -> np.ndarray | None:
     """Indices of the named observation entries (None: all of them); ValueError on an unknown name."""
-    from svdp_gym.observation import INDEX
+    from svdp_gym.task.observation import INDEX
 
     if keys is None:
         return None
@@ -178,7 +178,7 @@ class AgentPolicy:
     deterministic action (on the ``observation_keys`` entries, as :class:`ObservationSubset`
     showed them; None: all) and holds it; with a residual baseline the baseline runs every call
     and the held residual is added as in :class:`ResidualWrapper`. Single observations only
-    (what :func:`svdp_gym.evaluation.rollout` passes).
+    (what :func:`svdp_gym.protocol.rollout.rollout` passes).
     """
 
     def __init__(self, model: Any, action_repeat: int = 1, residual: str | None = None,
@@ -206,7 +206,7 @@ class AgentPolicy:
 
     def set_servo_limit(self, servo_limit_rad_s: float) -> None:
         """The env's servo speed limit, for the residual baseline's commands (called by
-        :func:`svdp_gym.evaluation.rollout` after each reset); a plain agent needs none."""
+        :func:`svdp_gym.protocol.rollout.rollout` after each reset); a plain agent needs none."""
         if self.baseline is not None:
             self.baseline.set_servo_limit(servo_limit_rad_s)
 

@@ -28,7 +28,7 @@ import sys
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
-from svdp_gym import benchmark as bm
+from svdp_gym import protocol as bm
 
 from .config import ConfigError
 from .store import TRAINED_DIR, read_metadata, write_json
@@ -93,7 +93,7 @@ def ship(run_out: str | Path, name: str | None = None, dest: str | Path = TRAINE
 
     ``episodes`` (per stochastic case) and ``case_globs`` shrink the test report below the whole
     suite of the direction (for tests; a shipped agent's report is the whole suite)."""
-    from svdp_gym.evaluation import evaluate
+    from svdp_gym.protocol.rollout import evaluate
 
     from . import benchmark as agents_benchmark
     from . import targets

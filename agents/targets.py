@@ -14,7 +14,7 @@ high-performance one (``blended`` on the full id, ``high_performance`` elsewhere
 4. no more mean valve-throttled energy than high-performance's plus 50 % in any case.
 
 Aggregates are geometric means over cases of the ratio of mean rms velocity errors, with the
-stratified bootstrap of :func:`svdp_gym.benchmark.ratio_geomean` (pairs by seed). Only reads
+stratified bootstrap of :func:`svdp_gym.protocol.ratio_geomean` (pairs by seed). Only reads
 the report: which suite it comes from is the caller's business (the README's figures are the
 test suite's).
 """
@@ -26,7 +26,8 @@ import sys
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
-from svdp_gym import benchmark as bm
+from svdp_gym import protocol as bm
+from svdp_gym.constants import ENV_IDS
 
 NOMINAL_FACTOR = 1.5
 """Target 2: the agent's rms velocity error at most this times high-performance's on each nominal case."""
@@ -42,7 +43,7 @@ def high_performance_of(direction: str) -> str:
 
 
 def _direction(report: Mapping, case: str) -> str:
-    return bm.ENV_IDS[report["cases"][case]["env_id"]]
+    return ENV_IDS[report["cases"][case]["env_id"]]
 
 
 def _per_seed(report: Mapping, policy: str, case: str, metric: str) -> list[float]:

@@ -7,7 +7,7 @@ on a fixed sample of the validation suite), ``checkpoints/``, ``model.zip`` + ``
 ``evaluation.json``; :func:`run_job` adds the test-suite report (``benchmark.json``,
 ``benchmark.md``, ``benchmark.png``).
 
-The protocol of :mod:`svdp_gym.benchmark`: training draws its references and plant from the
+The protocol of :mod:`svdp_gym.protocol`: training draws its references and plant from the
 training seeds, the periodic evaluation and the choice of ``best_model.zip`` use the
 validation suite only, and the test suite is run once, on the selected model, for the report.
 """
@@ -40,8 +40,8 @@ from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckA
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 import baselines  # noqa: F401  (imported before the benchmark's worker processes fork)
-from svdp_gym import benchmark as bm
-from svdp_gym.evaluation import evaluate
+from svdp_gym import protocol as bm
+from svdp_gym.protocol.rollout import evaluate
 
 from .config import (RESIDUAL_WRAPPER, ZOO_KEYS, ConfigError, algo_class, build_env_kwargs, check_baseline,
                      check_env, class_entries, direction_of, env_name, eval_policy_kwargs, evaluation_kwargs,

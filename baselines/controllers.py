@@ -36,8 +36,9 @@ from typing import Union
 import numpy as np
 from scipy import signal
 
-from svdp_gym.constants import CONTROL_PERIOD_S, DIRECTION_SIGNS, NOMINAL, PRESSURE_LIMIT_BAR
-from svdp_gym.parameters import BAR_TO_PA
+from svdp_gym.constants import CONTROL_PERIOD_S, DIRECTION_SIGNS, PRESSURE_LIMIT_BAR
+from svdp_gym.plant.parameters import NOMINAL
+from svdp_gym.plant.parameters import BAR_TO_PA
 
 SERVO_LIMIT_RAD_S = NOMINAL.servo_speed_limit_rad_s
 """Nominal servo speed limit (+-3000 rpm); an episode's own limit is passed to ``step``."""

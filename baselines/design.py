@@ -16,10 +16,11 @@ from typing import Union
 import numpy as np
 from scipy import signal
 
-from svdp_gym.constants import CONTROL_PERIOD_S, NOMINAL
-from svdp_gym.trajectories import BLEND_TIME_S, CRUISE_SPEED_M_S, HIGH_M, LOW_M, MIDDLE_DWELL_S
+from svdp_gym.constants import CONTROL_PERIOD_S
+from svdp_gym.plant.parameters import NOMINAL
+from svdp_gym.task.trajectories import BLEND_TIME_S, CRUISE_SPEED_M_S, HIGH_M, LOW_M, MIDDLE_DWELL_S
 
-from svdp_gym.parameters import RPM_TO_RAD_S
+from svdp_gym.plant.parameters import RPM_TO_RAD_S
 
 from .controllers import (
     ACTIVE_DAMPING_FLOW_GAIN_M3_RAD,
@@ -492,9 +493,9 @@ def plant_linearisation() -> dict[str, LinearPlant]:
     25 bar, flow gain taken at 35 % opening and the pump slope read as the thesis does
     (docs/model.md section 7). M_eq is the model table's value at 650 mm.
     """
-    from svdp_gym import analysis
+    from svdp_gym.plant import analysis
     from svdp_gym.plant import compile_model
-    from svdp_gym.tables import interp1
+    from svdp_gym.plant.tables import interp1
 
     model = compile_model()
     mass = float(interp1(model.tables.position_grid_m, model.tables.equivalent_mass_kg, CRITICAL_POSITION_M))
@@ -564,7 +565,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.plant:
         plants = plant_linearisation()
         on_plant = {name: design_figures(name, plants[d.direction]) for name, d in CONTROLLER_DESIGNS.items()}
-        _print_design_figures(on_plant, "\nDesign figures on the plant's linearisation (svdp_gym.analysis)")
+        _print_design_figures(on_plant, "\nDesign figures on the plant's linearisation (svdp_gym.plant.analysis)")
     print("\nTustin at 1 ms vs continuous C_v below 100 rad/s: max |magnitude error| %, max |phase error| deg")
     for name in CONTROLLER_DESIGNS:
         r = discrete_vs_continuous(name, w=np.logspace(-1, 2, 300))

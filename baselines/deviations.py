@@ -16,9 +16,9 @@ from dataclasses import replace
 
 import numpy as np
 
-from svdp_gym.evaluation import evaluate
-from svdp_gym.parameters import SvdpParameters
-from svdp_gym.sensors import SensorConfig
+from svdp_gym.protocol.rollout import evaluate
+from svdp_gym.plant.parameters import SvdpParameters
+from svdp_gym.task.sensors import SensorConfig
 
 from .controllers import CONTROLLER_DESIGNS
 from .design import linear_quintic_errors

@@ -30,8 +30,8 @@ import numpy as np
 
 from svdp_gym.constants import ENV_IDS as _DIRECTION_OF_ENV_ID
 from svdp_gym.constants import PRESSURE_LIMIT_BAR
-from svdp_gym.evaluation import RAD_S_TO_RPM, EvaluationResult, evaluate, format_table, plot_run
-from svdp_gym.sensors import SA2Differentiator, SensorConfig
+from svdp_gym.protocol.rollout import RAD_S_TO_RPM, EvaluationResult, evaluate, format_table, plot_run
+from svdp_gym.task.sensors import SA2Differentiator, SensorConfig
 
 from .controllers import CONTROLLER_DESIGNS, discretise
 from .policy import make

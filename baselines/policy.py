@@ -1,6 +1,6 @@
 """Thesis controllers behind the stable-baselines3 ``predict`` interface.
 
-The policy reads only the observation vector (``svdp_gym.observation`` layout) and keeps one
+The policy reads only the observation vector (``svdp_gym.task.observation`` layout) and keeps one
 controller state row per environment, so it drops into ``evaluate_policy`` or a hand-written
 loop over a ``VectorEnv`` unchanged.
 
@@ -15,8 +15,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from svdp_gym.constants import DIRECTION_SIGNS, NOMINAL
-from svdp_gym.observation import INDEX, PREVIEW_STEPS, SCALES, SIZE
+from svdp_gym.constants import DIRECTION_SIGNS
+from svdp_gym.plant.parameters import NOMINAL
+from svdp_gym.task.observation import INDEX, PREVIEW_STEPS, SCALES, SIZE
 
 from .controllers import (
     CONTROLLER_DESIGNS,

@@ -3,7 +3,7 @@
 Each SvDP id is run once with a feed-forward policy (servo at the ideal pump speed for the
 reference velocity, A_p v / D_p; the piston-side valve at a fixed action) and the ledger of
 ``info["episode_metrics"]`` (the evaluation window) is printed in J and as a share of the pump
-hydraulic energy, with the residuals of its two balances (svdp_gym.integrator.ENERGY_NAMES):
+hydraulic energy, with the residuals of its two balances (svdp_gym.plant.integrator.ENERGY_NAMES):
 
     pump hydraulic = valve + relief + spring check + check + suction + leakage + tank return
                      + compression + piston work
@@ -20,8 +20,8 @@ import gymnasium as gym
 import numpy as np
 
 import svdp_gym
-from svdp_gym.integrator import ENERGY_NAMES
-from svdp_gym.observation import INDEX, SCALES
+from svdp_gym.plant.integrator import ENERGY_NAMES
+from svdp_gym.task.observation import INDEX, SCALES
 
 HYDRAULIC_SINKS = ("valve_throttled_energy_j", "relief_throttled_energy_j", "spring_check_valve_energy_j",
                    "check_valve_energy_j", "suction_valve_energy_j", "leakage_energy_j", "tank_return_energy_j",

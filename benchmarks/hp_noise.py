@@ -22,7 +22,7 @@ every figure the page quotes:
     nice -n 10 .venv/bin/python benchmarks/hp_noise.py --part compare --plots   # docs/hp_noise_*.png
 
 Each episode runs with the env's own sensor and a plain control loop (as
-``svdp_gym.evaluation.rollout``); sweeps stop at the end of the cruise, which leaves every
+``svdp_gym.protocol.rollout.rollout``); sweeps stop at the end of the cruise, which leaves every
 earlier sample unchanged (same seed, same draws).
 """
 from __future__ import annotations
@@ -40,13 +40,14 @@ import numpy as np
 
 import baselines
 import svdp_gym  # noqa: F401  (registers the env ids)
-from svdp_gym import references as ref
-from svdp_gym.benchmark import ENV_ID_OF, TEST_SEEDS, get_suite
-from svdp_gym.constants import CONTROL_PERIOD_S, NOMINAL, PRESSURE_LIMIT_BAR
-from svdp_gym.evaluation import RAD_S_TO_RPM
-from svdp_gym.observation import INDEX, SCALES
-from svdp_gym.sensors import SA2Differentiator, SensorConfig, sa2_velocity_rms_error
-from svdp_gym import trajectories as tr
+from svdp_gym.task import references as ref
+from svdp_gym.protocol import ENV_ID_OF, TEST_SEEDS, get_suite
+from svdp_gym.constants import CONTROL_PERIOD_S, PRESSURE_LIMIT_BAR
+from svdp_gym.plant.parameters import NOMINAL
+from svdp_gym.protocol.rollout import RAD_S_TO_RPM
+from svdp_gym.task.observation import INDEX, SCALES
+from svdp_gym.task.sensors import SA2Differentiator, SensorConfig, sa2_velocity_rms_error
+from svdp_gym.task import trajectories as tr
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 HIGH_MODE_MM_S = 10.0

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from svdp_gym import plant as pl
-from svdp_gym.parameters import SvdpParameters
+from svdp_gym.plant.parameters import SvdpParameters
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from plant_speed import closed_loop_like_inputs  # noqa: E402

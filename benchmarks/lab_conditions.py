@@ -1,7 +1,7 @@
-"""The conservative controllers in the lab preset (``svdp_gym.conditions``) next to table 9.3.
+"""The conservative controllers in the lab preset (``svdp_gym.task.conditions``) next to table 9.3.
 
 For every laboratory test of thesis section 8.3 (controller, trajectory, start) this runs
-``baselines.make("conservative", direction)`` through ``svdp_gym.evaluation.rollout`` over
+``baselines.make("conservative", direction)`` through ``svdp_gym.protocol.rollout.rollout`` over
 seeds 0..n-1 in: the ideal env, the env with ``sensor_noise=True``, the lab preset, and the
 preset with one choice undone at a time. Then, on seed 0 and the three quintic tests with
 lab figures, the preset with one model parameter changed (candidate causes of the gap, not
@@ -21,11 +21,11 @@ import gymnasium as gym
 import numpy as np
 
 import baselines
-from svdp_gym import trajectories as tr
-from svdp_gym.conditions import LAB, lab_env_kwargs
+from svdp_gym.task import trajectories as tr
+from svdp_gym.task.conditions import LAB, lab_env_kwargs
 from svdp_gym.constants import ENV_IDS, PRESSURE_LIMIT_BAR
-from svdp_gym.evaluation import format_table, rollout
-from svdp_gym.sensors import SensorConfig
+from svdp_gym.protocol.rollout import format_table, rollout
+from svdp_gym.task.sensors import SensorConfig
 
 ENV_ID = {direction: env_id for env_id, direction in ENV_IDS.items()}
 

@@ -22,12 +22,13 @@ import math
 import numpy as np
 
 import baselines
-from svdp_gym import analysis as an
-from svdp_gym import model as md
+from svdp_gym.plant import analysis as an
+from svdp_gym.plant import model as md
 from svdp_gym import plant as pl
-from svdp_gym.constants import CONTROL_PERIOD_S, ENV_IDS, NOMINAL
-from svdp_gym.evaluation import evaluate
-from svdp_gym.tables import interp1
+from svdp_gym.constants import CONTROL_PERIOD_S, ENV_IDS
+from svdp_gym.plant.parameters import NOMINAL
+from svdp_gym.protocol.rollout import evaluate
+from svdp_gym.plant.tables import interp1
 
 RPM = 2.0 * math.pi / 60.0
 VARIANTS = {"thesis": {}, "mass_derivative_term=1": {"mass_derivative_term": 1.0},

@@ -15,10 +15,10 @@ import math
 
 import numpy as np
 
-from svdp_gym import analysis as an
+from svdp_gym.plant import analysis as an
 from svdp_gym import plant as pl
 from svdp_gym.constants import CONTROL_PERIOD_S
-from svdp_gym.tables import interp1
+from svdp_gym.plant.tables import interp1
 
 RPM = 2.0 * math.pi / 60.0
 STEP_TESTS = {

@@ -27,8 +27,8 @@ import time
 import numpy as np
 
 from svdp_gym import plant as pl
-from svdp_gym.parameters import SvdpParameters
-from svdp_gym.trajectories import quintic
+from svdp_gym.plant.parameters import SvdpParameters
+from svdp_gym.task.trajectories import quintic
 
 TARGET_STEPS_PER_S = 50_000
 

@@ -21,7 +21,7 @@ import numpy as np
 import svdp_gym  # noqa: F401  (registers the ids)
 from baselines.policy import make as make_policy
 from svdp_gym.constants import ENV_IDS
-from svdp_gym.rendering import TraceRenderer, render_history
+from svdp_gym.task.rendering import TraceRenderer, render_history
 
 
 def _episode_frame_times(env_id: str, policy_name: str, action_repeat: int) -> tuple[list[float], list[float], gym.Env]:

@@ -24,7 +24,7 @@ import time
 
 import numpy as np
 
-from svdp_gym import analysis
+from svdp_gym.plant import analysis
 from svdp_gym import plant as pl
 
 BAR = 1e5

@@ -13,7 +13,7 @@ the last evaluation) the deterministic policy runs on a fixed sample of the vali
 (``--cases``, ``--eval-seeds`` seeds per stochastic case); the evaluation time is not counted
 as training time. Its aggregate is the geometric mean over the sample's cases of its rms
 velocity error over the conservative baseline's on the same seeds
-(:func:`svdp_gym.benchmark.ratio_geomean`); the conservative figures are computed once. A
+(:func:`svdp_gym.protocol.ratio_geomean`); the conservative figures are computed once. A
 set-up *reaches* the conservative aggregate at the first evaluation with a ratio below 1
 (``--target``) and no terminated episode, and stops there, or at ``--budget-s`` seconds of
 training (``--eval-at-start`` evaluates the untrained policy too). Its last policy then runs
@@ -71,10 +71,9 @@ import gymnasium as gym
 import numpy as np
 
 import svdp_gym  # noqa: F401  (registers the ids)
-from svdp_gym import benchmark as bm
-from svdp_gym.constants import ENV_IDS
+from svdp_gym import protocol as bm
+from svdp_gym.constants import ENV_ID_OF, ENV_IDS
 
-ENV_ID_OF = {direction: env_id for env_id, direction in ENV_IDS.items()}
 DEFAULT_OUT = Path("runs") / "training_speed"
 TRAINING_CONDITIONS = {"trajectory": "random", "randomize": True, "sensor_noise": True}
 DEFAULT_CASES = {
@@ -629,7 +628,7 @@ def _reach_cell(row: Mapping[str, Any]) -> str:
 
 def markdown(report: Mapping[str, Any]) -> str:
     """The side-by-side table and the vector-env overhead table."""
-    from svdp_gym.evaluation import format_table
+    from svdp_gym.protocol.rollout import format_table
 
     rows = []
     for row in report["setups"]:

@@ -7,7 +7,7 @@ builds the env. ``env_config`` is a plain dict; the env turns the mappings under
 ``reward``, ``sensor_noise`` and ``randomize`` into its configuration objects.
 
 :class:`RLlibPolicy` gives a trained RLModule the stable-baselines3 ``predict`` that
-:func:`svdp_gym.evaluation.rollout` and the benchmark suites call: one ``forward_inference``,
+:func:`svdp_gym.protocol.rollout.rollout` and the benchmark suites call: one ``forward_inference``,
 then what RLlib's default module-to-env pipeline does when not exploring (the inference action
 distribution made deterministic, the action unsquashed to the env's bounds when
 ``normalize_actions``, else clipped when ``clip_actions``). :func:`resolve_policy` is the
@@ -155,7 +155,7 @@ def train_and_benchmark(name: str, build_config: Callable[[argparse.Namespace, s
     import yaml
 
     from agents import distributed as dist
-    from svdp_gym import benchmark as bm
+    from svdp_gym import protocol as bm
 
     p = parser(description)
     if add_arguments is not None:

@@ -1,15 +1,22 @@
 """Task constants shared by the env, the reward, the baselines and the agents, defined once.
 
-The plant's physical constants (stroke, servo speed limit, ...) live in
-:class:`svdp_gym.parameters.SvdpParameters`; ``NOMINAL`` is its default instance, for the
-places that need the nominal value rather than an episode's (possibly randomised) one.
+The ground floor of the package: it imports nothing of svdp-gym. The plant's physical
+constants (stroke, servo speed limit, ...) live in
+:class:`svdp_gym.plant.parameters.SvdpParameters`, whose default instance is
+:data:`svdp_gym.plant.parameters.NOMINAL`.
 """
 from __future__ import annotations
 
-from svdp_gym.parameters import SvdpParameters
+import math
 
-NOMINAL = SvdpParameters()
-"""The thesis parameters (appendix A); read ``NOMINAL.stroke_m``, ``NOMINAL.servo_speed_limit_rad_s``."""
+RPM_TO_RAD_S = 2.0 * math.pi / 60.0
+"""Servo speed: rpm to rad/s (the thesis states speeds in rpm)."""
+
+RAD_S_TO_RPM = 1.0 / RPM_TO_RAD_S
+"""Servo speed: rad/s to rpm, for the interfaces that speak rpm."""
+
+BAR_TO_PA = 1e5
+"""Pressure: bar to Pa."""
 
 CONTROL_PERIOD_S = 1e-3
 """Control period Ts of the discrete implementation (chapter 8): the env steps at 1 kHz."""
@@ -26,6 +33,9 @@ ENV_IDS = {
     "svdp_gym/SvDP-Full-v0": "full",
 }
 """Registered env id -> motion direction."""
+
+ENV_ID_OF = {direction: env_id for env_id, direction in ENV_IDS.items()}
+"""Motion direction -> registered env id."""
 
 END_STOP_TOLERANCE_M = 1e-4
 """The piston is at an end stop within 0.1 mm of 0 or L_c: the env ends the episode there, and a

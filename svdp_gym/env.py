@@ -8,34 +8,33 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from svdp_gym import observation as obs_layout
+from svdp_gym.task import observation as obs_layout
 from svdp_gym import plant as pl
-from svdp_gym.conditions import lab_env_kwargs
-from svdp_gym.config import from_plain
-from svdp_gym.constants import CONTROL_PERIOD_S, DIRECTION_SIGNS, END_STOP_TOLERANCE_M
-from svdp_gym.parameters import RandomizationRanges, SvdpParameters, check_randomization
-from svdp_gym.parameters import randomize as randomize_params
-from svdp_gym.reward import EpisodeMetrics, RewardConfig, step_reward, termination_penalty
-from svdp_gym.sensors import PositionSensor, SensorConfig
-from svdp_gym.references import draw as draw_reference
-from svdp_gym.trajectories import Trajectory, make_trajectory
+from svdp_gym.task.conditions import lab_env_kwargs
+from svdp_gym.plain import from_plain
+from svdp_gym.constants import CONTROL_PERIOD_S, DIRECTION_SIGNS, END_STOP_TOLERANCE_M, RAD_S_TO_RPM
+from svdp_gym.plant.parameters import RandomizationRanges, SvdpParameters, check_randomization
+from svdp_gym.plant.parameters import randomize as randomize_params
+from svdp_gym.task.reward import EpisodeMetrics, RewardConfig, step_reward, termination_penalty
+from svdp_gym.task.sensors import PositionSensor, SensorConfig
+from svdp_gym.task.references import draw as draw_reference
+from svdp_gym.task.trajectories import Trajectory, make_trajectory
 
 _OBS_BOUND = 100.0
 RANDOM_TRAJECTORY = "random"
-"""``trajectory="random"``: a new reference drawn at every reset (``svdp_gym.references``)."""
+"""``trajectory="random"``: a new reference drawn at every reset (``svdp_gym.task.references``)."""
 _float = np.float64  # info values: numbers that are also numpy scalars (TorchRL reads their dtype)
 _int = np.int64
 REWARD_TERM_KEYS = ("reward_tracking", "reward_position", "reward_energy", "reward_action_rate", "reward_pressure")
-"""Info keys of the weighted reward terms (``svdp_gym.reward``); they add up to the reward."""
+"""Info keys of the weighted reward terms (``svdp_gym.task.reward``); they add up to the reward."""
 _NEUTRAL_STEP_INFO = {"cost": _float(0.0), "cost_max": _float(0.0), **{key: _float(0.0) for key in REWARD_TERM_KEYS},
                       "throttled_power_w": _float(0.0), "action_clipped": _int(0), "clipped_actions_total": _int(0)}
 """Per-step info keys with their neutral values, also in the reset info, so that vector-env
 infos (autoreset steps included) always hold every key."""
-_RAD_S_TO_RPM = 60.0 / (2.0 * math.pi)
 REFERENCE_FAMILIES = ("stroke", "multi_segment", "sinusoid")
 """``info["reference_family"]`` indexes this tuple (-1: a user trajectory of another family)."""
 CONDITIONS = {"lab": lab_env_kwargs}
-"""Presets of ``conditions=``: name -> function giving the env kwargs they set (``svdp_gym.conditions``)."""
+"""Presets of ``conditions=``: name -> function giving the env kwargs they set (``svdp_gym.task.conditions``)."""
 assert obs_layout.SIZE == 16 and len(obs_layout.PREVIEW_STEPS) == 4, "SvdpEnv._observation assumes this layout"
 
 
@@ -74,7 +73,7 @@ class SvdpEnv(gym.Env):
     ## Observation Space
 
     ``Box(-100, 100, (16,), float32)``: each entry is a physical signal over a fixed scale
-    (``svdp_gym.observation``); the bounds lie beyond anything the relief valves and end
+    (``svdp_gym.task.observation``); the bounds lie beyond anything the relief valves and end
     stops let the plant reach (the largest, a position error across the whole stroke, is 86).
 
     | Num | Observation                          | Scale        |
@@ -96,7 +95,7 @@ class SvdpEnv(gym.Env):
 
     Per 1 ms period, with e the true velocity error, e_x the position error, p_min the lowest
     chamber pressure, P the power throttled in the valves and |da/dt| the action rate, five
-    terms (``svdp_gym.reward``): tracking ``w_v (1 - min((e / e_scale)^2, 1))``, position
+    terms (``svdp_gym.task.reward``): tracking ``w_v (1 - min((e / e_scale)^2, 1))``, position
     ``w_x (1 - min((e_x / 10 mm)^2, 1))``, energy ``w_E (1 - min(P / 100 W, 1))``, action
     rate ``w_u (1 - min((|da/dt| / 100 /s)^2, 1))`` and pressure
     ``-min(w * max(p_min - 25 bar, 0), 1)``, with ``e_scale = 0.1 m/s``, ``w = 0.05 / bar``
@@ -116,7 +115,7 @@ class SvdpEnv(gym.Env):
     The piston rests at the trajectory's first position, the low chamber at the 2.5 bar
     anti-cavitation floor and the other chamber holding the gravity load, servo at rest,
     valves closed. With ``randomize=True`` the plant parameters are redrawn at every reset
-    from ``self.np_random`` (``svdp_gym.parameters.RandomizationRanges``).
+    from ``self.np_random`` (``svdp_gym.plant.parameters.RandomizationRanges``).
 
     ## Episode End
 
@@ -158,7 +157,7 @@ class SvdpEnv(gym.Env):
     ``render_mode="rgb_array"``: ``render()`` returns a 480x640x3 uint8 plot of the episode
     so far (position, velocity and their references, chamber pressures with the limit line,
     servo speed and valve spool), the same shape for every frame. The env keeps one
-    ``svdp_gym.rendering.TraceRenderer`` that draws only the rows added since the last
+    ``svdp_gym.task.rendering.TraceRenderer`` that draws only the rows added since the last
     frame (about 0.5 ms a frame, ``python benchmarks/render_speed.py``). One row per agent
     step: with ``action_repeat = k`` the traces are sampled every k ms.
     ``metadata["render_fps"]`` is ``1000 / action_repeat`` on each instance, so
@@ -184,7 +183,7 @@ class SvdpEnv(gym.Env):
 
     - ``direction``: "positive", "negative" or "full" (set by the id).
     - ``trajectory``: "quintic" (default), "ramp", "random" (a new reference drawn from
-      ``self.np_random`` at every reset, ``svdp_gym.references``), a ``Trajectory`` (on the
+      ``self.np_random`` at every reset, ``svdp_gym.task.references``), a ``Trajectory`` (on the
       1 ms period), a dict of arrays (``time_s``, ``position_m``, optional ``velocity_m_s``,
       ``acceleration_m_s2``; or ``dt_s``, the spacing of the samples, instead of ``time_s``),
       resampled onto 1 ms, or ``(fn, duration_s)`` with ``fn(t) -> (position, velocity, acceleration)``.
@@ -195,11 +194,11 @@ class SvdpEnv(gym.Env):
     - ``action_repeat``: control periods (1 ms) per agent step, default 1.
     - ``params``: base ``SvdpParameters``; ``reward``: a ``RewardConfig``.
     - ``conditions``: None or "lab", the chapter 8 test rig (loaded servo 80 Hz / zeta 0.65,
-      noisy position, SA2 with the rig's 500 rad/s low-pass; ``svdp_gym.conditions``,
+      noisy position, SA2 with the rig's 500 rad/s low-pass; ``svdp_gym.task.conditions``,
       docs/lab.md); an explicit ``params`` or ``sensor_noise`` replaces the preset's entry.
     - Every configuration object may also be given as a plain dict of its fields (YAML,
       RLlib ``env_config``); unknown keys raise ``ValueError`` naming the accepted ones, and
-      ``svdp_gym.config.asdict(config)`` gives the dict back.
+      ``svdp_gym.plain.asdict(config)`` gives the dict back.
     - ``substeps``: the integrator's first try of sub-steps per 1 ms (default
       ``plant.DEFAULT_SUBSTEPS`` = 1; its error control splits further where it must).
 
@@ -446,7 +445,7 @@ class SvdpEnv(gym.Env):
     def render(self):
         if self.render_mode != "rgb_array":
             return None
-        from svdp_gym.rendering import TraceRenderer, plot_ranges
+        from svdp_gym.task.rendering import TraceRenderer, plot_ranges
         limit = self.reward_config.pressure_limit_bar
         renderer = getattr(self, "_renderer", None)  # made on the first frame, kept: it draws only new rows
         if renderer is None or renderer.pressure_limit_bar != limit:
@@ -483,7 +482,7 @@ class SvdpEnv(gym.Env):
             "reference_velocity_m_s": _float(self._ref_velocity[k]),
             "p_piston_bar": _float(s[pl.X_PP] * 1e-5),
             "p_rod_bar": _float(s[pl.X_PR] * 1e-5),
-            "servo_speed_rpm": _float(s[pl.X_W] * _RAD_S_TO_RPM),
+            "servo_speed_rpm": _float(s[pl.X_W] * RAD_S_TO_RPM),
             "valve_spool": _float(s[pl.X_SPP]),
         }
 

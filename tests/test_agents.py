@@ -18,10 +18,10 @@ import svdp_gym  # noqa: F401
 from agents import (ALGOS, AgentPolicy, ResidualWrapper, load_agent, load_hyperparams, parse_kwargs,
                     shipped_agents)
 from agents.config import ConfigError, build_env_kwargs
-from svdp_gym.constants import NOMINAL
-from svdp_gym.evaluation import evaluate
-from svdp_gym.observation import INDEX
-from svdp_gym.reward import RewardConfig
+from svdp_gym.plant.parameters import NOMINAL
+from svdp_gym.protocol.rollout import evaluate
+from svdp_gym.task.observation import INDEX
+from svdp_gym.task.reward import RewardConfig
 
 ROOT = Path(__file__).resolve().parents[1]
 POS = "svdp_gym/SvDP-Positive-v0"
@@ -289,7 +289,7 @@ def test_validation_sample_follows_the_run_conditions(env_kwargs, expected):
     """The periodic evaluation runs validation-suite cases (validation seeds) of the run's id under
     its conditions, never test cases."""
     from agents.training import resolve_config, validation_sample
-    from svdp_gym import benchmark as bm
+    from svdp_gym import protocol as bm
 
     config = dataclasses.replace(resolve_config("sac", POS), env_kwargs=env_kwargs)
     sample = validation_sample(config)
@@ -335,8 +335,8 @@ def test_periodic_evaluation_logs_the_validation_sample_and_keeps_the_best_model
 
 
 def _report(values: dict[str, list[float]]) -> dict:
-    from svdp_gym import benchmark as bm
-    from svdp_gym import references as ref
+    from svdp_gym import protocol as bm
+    from svdp_gym.task import references as ref
 
     traj = ref.stroke(0.30, 0.38, 0.1, blend_time_s=0.3, initial_rest_s=0.1, final_dwell_s=0.2)
     cases = tuple(bm.Case(f"positive/t{i}/both", POS, traj, "both", (2_000_000, 2_000_001)) for i in range(2))

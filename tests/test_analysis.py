@@ -10,11 +10,11 @@ import math
 import numpy as np
 import pytest
 
-from svdp_gym import analysis as an
-from svdp_gym import model as md
+from svdp_gym.plant import analysis as an
+from svdp_gym.plant import model as md
 from svdp_gym import plant as pl
-from svdp_gym.constants import NOMINAL
-from svdp_gym.tables import interp1
+from svdp_gym.plant.parameters import NOMINAL
+from svdp_gym.plant.tables import interp1
 
 RPM = 2.0 * math.pi / 60.0
 POSITIONS = (0.100, 0.375, 0.650)

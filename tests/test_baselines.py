@@ -27,9 +27,10 @@ from baselines.design import (
 )
 from baselines.evaluate import THESIS
 from baselines.policy import observation_signals
-from svdp_gym.constants import CONTROL_PERIOD_S, NOMINAL
-from svdp_gym.observation import INDEX, SCALES, SIZE
-from svdp_gym.parameters import RPM_TO_RAD_S
+from svdp_gym.constants import CONTROL_PERIOD_S
+from svdp_gym.plant.parameters import NOMINAL
+from svdp_gym.task.observation import INDEX, SCALES, SIZE
+from svdp_gym.plant.parameters import RPM_TO_RAD_S
 
 # --------------------------------------------------------------------------------------
 # Design figures vs chapter 7

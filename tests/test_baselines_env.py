@@ -22,8 +22,8 @@ from baselines.design import linear_quintic_errors
 from baselines.evaluate import ENV_IDS, THESIS, TOLERANCE, chatter
 from baselines.policy import observation_signals
 from svdp_gym.constants import CONTROL_PERIOD_S
-from svdp_gym.evaluation import evaluate
-from svdp_gym.parameters import RPM_TO_RAD_S, SvdpParameters
+from svdp_gym.protocol.rollout import evaluate
+from svdp_gym.plant.parameters import RPM_TO_RAD_S, SvdpParameters
 
 DIRECTIONAL = [(f, d) for f in ("conservative", "high_performance") for d in ("positive", "negative")]
 FULL = ["blended", "conservative", "high_performance"]
@@ -49,7 +49,7 @@ def test_evaluate_policy_of_sb3_runs_every_baseline(family, direction):
     env.close()
     ours = _result(family, direction, "quintic").episodes[0]
     assert lengths == [ours.length]
-    # same deterministic episode through SB3's VecEnv loop and through svdp_gym.evaluation
+    # same deterministic episode through SB3's VecEnv loop and through svdp_gym.protocol.rollout
     assert rewards[0] == pytest.approx(ours.episode_return, rel=1e-6, abs=1e-6)
 
 

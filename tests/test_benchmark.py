@@ -1,4 +1,4 @@
-"""The benchmark protocol (svdp_gym.benchmark, agents.benchmark): suites, seeds, statistics, report, runner."""
+"""The benchmark protocol (svdp_gym.protocol, agents.benchmark): suites, seeds, statistics, report, runner."""
 from __future__ import annotations
 
 import json
@@ -8,10 +8,10 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from svdp_gym import benchmark as bm
-from svdp_gym import references as ref
-from svdp_gym import trajectories as tr
-from svdp_gym.constants import NOMINAL
+from svdp_gym import protocol as bm
+from svdp_gym.task import references as ref
+from svdp_gym.task import trajectories as tr
+from svdp_gym.plant.parameters import NOMINAL
 
 RESOLVER = "agents.benchmark:resolve_policy"
 

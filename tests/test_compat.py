@@ -303,7 +303,7 @@ svdp_gym/SvDP-Negative-v0:
   env_kwargs:
     action_repeat: 20
   env_wrapper:
-    - svdp_gym.wrappers.LagrangianReward:
+    - svdp_gym.task.wrappers.LagrangianReward:
         cost_limit: 0.05
         multiplier_lr: 0.5
   normalize: true

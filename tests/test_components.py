@@ -1,4 +1,4 @@
-"""Component laws of thesis section 2.1 (svdp_gym.components), each checked on its own.
+"""Component laws of thesis section 2.1 (svdp_gym.plant.components), each checked on its own.
 
 Expected values are computed here from the printed formulas, independently of the kernels.
 """
@@ -9,9 +9,9 @@ import math
 import numpy as np
 import pytest
 
-from svdp_gym import components as c
-from svdp_gym.parameters import SvdpParameters
-from svdp_gym.tables import interp2, load_tables
+from svdp_gym.plant import components as c
+from svdp_gym.plant.parameters import SvdpParameters
+from svdp_gym.plant.tables import interp2, load_tables
 
 P = SvdpParameters()
 BAR = 1e5
@@ -193,7 +193,7 @@ def test_pump_flow_sign_efficiency_and_cap(tables):
     d = P.displacement_piston_m3_rev / (2 * np.pi)
     q_pos, eta_pos = c.pump_flow(d, 200.0, 50e5, *args, 0.0)
     q_neg, eta_neg = c.pump_flow(d, -200.0, -50e5, *args, 0.0)
-    # the map is looked up at |omega|, |dp| (python bilinear of svdp_gym.tables as the reference)
+    # the map is looked up at |omega|, |dp| (python bilinear of svdp_gym.plant.tables as the reference)
     assert eta_pos == pytest.approx(interp2(t.pump_speed_grid_rad_s, t.pump_dp_grid_pa, t.eta_piston_pump,
                                             200.0, 50e5), rel=1e-12)
     assert q_pos == pytest.approx(d * eta_pos * 200.0, rel=1e-12) and q_neg == -q_pos and eta_neg == eta_pos

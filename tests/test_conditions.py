@@ -1,4 +1,4 @@
-"""The lab preset (svdp_gym.conditions): a valid env, the documented sensor noise level."""
+"""The lab preset (svdp_gym.task.conditions): a valid env, the documented sensor noise level."""
 from __future__ import annotations
 
 import math
@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 import svdp_gym  # noqa: F401  (registers the env ids)
-from svdp_gym import sensors as se
-from svdp_gym.conditions import LAB, LAB_FILTER_CUTOFF_RAD_S, LAB_NOISE_STD_M, LabConditions, lab_env_kwargs
-from svdp_gym.constants import NOMINAL
-from svdp_gym.trajectories import quintic
+from svdp_gym.task import sensors as se
+from svdp_gym.task.conditions import LAB, LAB_FILTER_CUTOFF_RAD_S, LAB_NOISE_STD_M, LabConditions, lab_env_kwargs
+from svdp_gym.plant.parameters import NOMINAL
+from svdp_gym.task.trajectories import quintic
 
 
 def test_preset_builds_a_valid_env_with_the_documented_choices():
@@ -52,7 +52,7 @@ def test_preset_estimate_in_the_closed_loop_has_the_documented_error():
     is off the true one by the rig's 5.8 mm/s over the evaluation window (measured 5.72 mm/s
     on seed 0, 5.57-5.78 on seeds 0-2; bound +-0.6 mm/s)."""
     import baselines
-    from svdp_gym.evaluation import rollout
+    from svdp_gym.protocol.rollout import rollout
 
     env = gym.make("svdp_gym/SvDP-Positive-v0", **lab_env_kwargs())
     trace = rollout(baselines.make("conservative", "positive"), env, 0, record=True).trace
@@ -79,7 +79,7 @@ def test_lab_conditions_validate_and_take_numpy_scalars():
 def test_lab_trajectory_from_the_other_start_is_evaluated_on_the_directions_stroke():
     """Section 8.3.1's positive controller on the trajectory from 650 mm: the window is the
     second, positive stroke (plus the final dwell), as the lab reports only that part."""
-    from svdp_gym.trajectories import ramp
+    from svdp_gym.task.trajectories import ramp
 
     for build in (quintic, ramp):
         other = build(1, start="650mm")

@@ -10,10 +10,10 @@ import pytest
 import yaml
 
 import svdp_gym  # noqa: F401
-from svdp_gym.config import asdict, from_plain
-from svdp_gym.parameters import RandomizationRanges, SvdpParameters
-from svdp_gym.reward import RewardConfig
-from svdp_gym.sensors import SensorConfig
+from svdp_gym.plain import asdict, from_plain
+from svdp_gym.plant.parameters import RandomizationRanges, SvdpParameters
+from svdp_gym.task.reward import RewardConfig
+from svdp_gym.task.sensors import SensorConfig
 
 CONFIGS = (SvdpParameters(), RandomizationRanges(), SensorConfig(), RewardConfig(pressure_weight_per_bar=0.2))
 
@@ -85,7 +85,7 @@ def test_module_prefixed_id_works_in_a_fresh_interpreter():
 
 
 def test_lab_conditions_preset_and_overrides():
-    from svdp_gym.conditions import lab_env_kwargs
+    from svdp_gym.task.conditions import lab_env_kwargs
     lab = gym.make("svdp_gym/SvDP-Positive-v0", conditions="lab").unwrapped
     preset = lab_env_kwargs()
     assert lab.base_params == preset["params"] and lab.sensor_config == preset["sensor_noise"]

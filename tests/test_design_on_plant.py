@@ -1,5 +1,5 @@
 """The chapter-7 design figures computed on the plant module's own linearisation
-(svdp_gym.analysis, ``baselines.design.plant_linearisation``) instead of the thesis' printed
+(svdp_gym.plant.analysis, ``baselines.design.plant_linearisation``) instead of the thesis' printed
 transfer functions (eq. 5.26, 5.27). ``python -m baselines.design --plant`` prints them."""
 import numpy as np
 import pytest

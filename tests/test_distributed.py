@@ -23,7 +23,7 @@ import ray  # noqa: E402
 
 from agents import distributed as dist  # noqa: E402
 from agents.config import ConfigError  # noqa: E402
-from svdp_gym import benchmark as bm  # noqa: E402
+from svdp_gym import protocol as bm  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 CASES = ["--suite-cases", "*/thesis_quintic/nominal"]

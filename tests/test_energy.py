@@ -1,4 +1,4 @@
-"""The energy ledger of the plant (svdp_gym.integrator.ENERGY_NAMES) and its report in the env.
+"""The energy ledger of the plant (svdp_gym.plant.integrator.ENERGY_NAMES) and its report in the env.
 
 The pumps' hydraulic energy goes into the valves, the relief, spring, plain and suction check
 valves, the leakage, the tank (at p_T), the fluid's compression and the piston; the piston's
@@ -18,8 +18,8 @@ import pytest
 import svdp_gym
 from svdp_gym import plant as pl
 from svdp_gym.constants import CONTROL_PERIOD_S
-from svdp_gym.observation import INDEX, SCALES
-from svdp_gym.parameters import SvdpParameters
+from svdp_gym.task.observation import INDEX, SCALES
+from svdp_gym.plant.parameters import SvdpParameters
 
 P = SvdpParameters()
 RPM = 2.0 * math.pi / 60.0
@@ -32,7 +32,7 @@ LOSSES = ("valve_throttled_energy_j", "check_valve_energy_j", "suction_valve_ene
           "friction_energy_j")
 """Terms that can only dissipate (the lagged spring check-valve flow can run against its
 pressure drop, the relief valves have nothing to dissipate in most runs; see
-svdp_gym.model.POWER_NAMES)."""
+svdp_gym.plant.model.POWER_NAMES)."""
 
 
 def test_names_cover_the_ledger():

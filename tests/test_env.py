@@ -16,10 +16,10 @@ import svdp_gym
 import svdp_gym.constants
 import svdp_gym.env as env_module
 from svdp_gym import plant as pl
-from svdp_gym.observation import INDEX, SCALES
-from svdp_gym.parameters import SvdpParameters
-from svdp_gym.reward import RewardConfig, step_reward
-from svdp_gym.trajectories import make_trajectory, quintic
+from svdp_gym.task.observation import INDEX, SCALES
+from svdp_gym.plant.parameters import SvdpParameters
+from svdp_gym.task.reward import RewardConfig, step_reward
+from svdp_gym.task.trajectories import make_trajectory, quintic
 
 IDS = list(svdp_gym.ENV_IDS)
 POSITIVE, NEGATIVE, FULL = IDS
@@ -658,7 +658,7 @@ def test_render_rgb_array():
 
 
 def test_render_history_function():
-    from svdp_gym.rendering import render_history
+    from svdp_gym.task.rendering import render_history
     empty = render_history(np.zeros((0, 9)), 25.0)
     assert empty.dtype == np.uint8 and empty.shape[2] == 3
     with pytest.raises(ValueError):

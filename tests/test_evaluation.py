@@ -1,4 +1,4 @@
-"""svdp_gym.evaluation: rollout / evaluate semantics, format_table, plot_traces."""
+"""svdp_gym.protocol.rollout: rollout / evaluate semantics, format_table, plot_traces."""
 from __future__ import annotations
 
 import math
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import baselines
-from svdp_gym.evaluation import (
+from svdp_gym.protocol.rollout import (
     TRACE_KEYS,
     EpisodeResult,
     EvaluationResult,

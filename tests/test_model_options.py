@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from svdp_gym import analysis as an
-from svdp_gym import model as md
+from svdp_gym.plant import analysis as an
+from svdp_gym.plant import model as md
 from svdp_gym import plant as pl
-from svdp_gym.constants import NOMINAL
+from svdp_gym.plant.parameters import NOMINAL
 
 RPM = 2.0 * math.pi / 60.0
 BAR = 1e5

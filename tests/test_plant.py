@@ -14,10 +14,11 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from svdp_gym import analysis
-from svdp_gym import model as md
+from svdp_gym.constants import CONTROL_PERIOD_S
+from svdp_gym.plant import analysis
+from svdp_gym.plant import model as md
 from svdp_gym import plant as pl
-from svdp_gym.parameters import SvdpParameters
+from svdp_gym.plant.parameters import SvdpParameters
 
 RPM = 2.0 * math.pi / 60.0
 BAR = 1e5
@@ -34,7 +35,7 @@ def model() -> pl.PlantModel:
 
 def inputs_of(segments) -> np.ndarray:
     """Piecewise-constant inputs, one row per 1 ms period."""
-    return np.concatenate([np.tile(np.asarray(u, float), (int(round(d / pl.CONTROL_PERIOD_S)), 1))
+    return np.concatenate([np.tile(np.asarray(u, float), (int(round(d / CONTROL_PERIOD_S)), 1))
                            for d, u in segments])
 
 

@@ -1,4 +1,4 @@
-"""The seeded reference distribution (svdp_gym.references): determinism, ranges, coverage, builders."""
+"""The seeded reference distribution (svdp_gym.task.references): determinism, ranges, coverage, builders."""
 from __future__ import annotations
 
 import copy
@@ -9,9 +9,9 @@ import pickle
 import numpy as np
 import pytest
 
-from svdp_gym import references as ref
-from svdp_gym import trajectories as tr
-from svdp_gym.constants import NOMINAL
+from svdp_gym.task import references as ref
+from svdp_gym.task import trajectories as tr
+from svdp_gym.plant.parameters import NOMINAL
 
 RANGES = ref.ReferenceRanges()
 LOW = RANGES.end_margin_m

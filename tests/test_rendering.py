@@ -9,8 +9,8 @@ import pytest
 from matplotlib import colors as mcolors
 
 import svdp_gym
-from svdp_gym.reward import RewardConfig
-from svdp_gym.rendering import FRAME_SHAPE, HISTORY_COLUMNS, PlotRanges, TraceRenderer, plot_ranges, render_history
+from svdp_gym.task.reward import RewardConfig
+from svdp_gym.task.rendering import FRAME_SHAPE, HISTORY_COLUMNS, PlotRanges, TraceRenderer, plot_ranges, render_history
 
 POSITIVE, NEGATIVE, FULL = list(svdp_gym.ENV_IDS)
 PISTON_RGB = np.array([round(255 * c) for c in mcolors.to_rgb("C0")])

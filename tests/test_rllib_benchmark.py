@@ -22,8 +22,8 @@ from ray.rllib.core.rl_module.default_model_config import DefaultModelConfig  # 
 
 from agents import distributed as dist  # noqa: E402
 from examples import rllib_policy as rp  # noqa: E402
-from svdp_gym import benchmark as bm  # noqa: E402
-from svdp_gym.evaluation import rollout  # noqa: E402
+from svdp_gym import protocol as bm  # noqa: E402
+from svdp_gym.protocol.rollout import rollout  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 RESOLVER = "examples.rllib_policy:resolve_policy"

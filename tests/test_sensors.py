@@ -8,8 +8,8 @@ import pickle
 import numpy as np
 import pytest
 
-from svdp_gym import sensors as se
-from svdp_gym.trajectories import quintic, ramp
+from svdp_gym.task import sensors as se
+from svdp_gym.task.trajectories import quintic, ramp
 
 
 def _run(sa2, positions):

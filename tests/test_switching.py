@@ -1,4 +1,4 @@
-"""The 1 kHz integrator on switching inputs, the inputs an RL agent gives (svdp_gym.integrator).
+"""The 1 kHz integrator on switching inputs, the inputs an RL agent gives (svdp_gym.plant.integrator).
 
 Bang-bang servo commands (+-3000 rpm, a random sign every switching period) with the valve shut
 or toggled, against the Radau reference on the same right-hand side; the end-stop rebound; and
@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 import svdp_gym
-from svdp_gym import analysis
+from svdp_gym.plant import analysis
 from svdp_gym import plant as pl
-from svdp_gym.parameters import SvdpParameters
+from svdp_gym.plant.parameters import SvdpParameters
 
 BAR = 1e5
 P = SvdpParameters()

@@ -1,7 +1,7 @@
 """Anchors of the reconstructed lookup tables (thesis sections 2.1, 3.2, 5.2, table 5.1, C.1).
 
 Where each anchor comes from is set out in docs/model.md; the fits are in
-svdp_gym/data/README.md. Each bound names the figure measured on the shipped tables.
+svdp_gym/plant/data/README.md. Each bound names the figure measured on the shipped tables.
 """
 from __future__ import annotations
 
@@ -11,12 +11,12 @@ from importlib import resources
 import numpy as np
 import pytest
 
-from svdp_gym import components
-from svdp_gym import tables as tables_module
-from svdp_gym.parameters import BAR_TO_PA as BAR
-from svdp_gym.parameters import RPM_TO_RAD_S as RPM
-from svdp_gym.parameters import SvdpParameters
-from svdp_gym.tables import LookupTables, interp1, interp2, load_tables
+from svdp_gym.plant import components
+from svdp_gym.plant import tables as tables_module
+from svdp_gym.plant.parameters import BAR_TO_PA as BAR
+from svdp_gym.plant.parameters import RPM_TO_RAD_S as RPM
+from svdp_gym.plant.parameters import SvdpParameters
+from svdp_gym.plant.tables import LookupTables, interp1, interp2, load_tables
 
 P = SvdpParameters()
 LPM = 1e-3 / 60
@@ -81,7 +81,7 @@ def test_grid_ranges_match_the_parameters(t):
 
 
 def test_files_small_with_provenance():
-    data = resources.files("svdp_gym") / "data"
+    data = resources.files("svdp_gym.plant") / "data"
     names = [p.name for p in data.iterdir() if p.name.endswith(".csv")]
     assert len(names) == 6
     for n in names:
@@ -187,7 +187,7 @@ def test_flow_imbalance_at_the_g_minus_operating_point(t):
 
     Steady eq. (2.5)-(2.6): Q_pV = |w| (D_r eta_rv / alpha - D_p eta_pv) - C_pLeak p_p - C_rLeak p_r / alpha,
     the rod pump seeing p_r - p_spring. Measured 2.518e-5 m^3/s = 1.51 l/min, 0.71 of the thesis'
-    figure (the gap is explained in svdp_gym/data/README.md); bound 0.5 %.
+    figure (the gap is explained in svdp_gym/plant/data/README.md); bound 0.5 %.
     """
     w = 2500 * RPM
     q = (w * (D_R * eta_r(t, 63.9 - P.spring_check_valve_crack_pa / BAR, 2500) / P.area_ratio

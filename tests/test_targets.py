@@ -6,7 +6,7 @@ import json
 import pytest
 
 from agents import targets
-from svdp_gym import benchmark as bm
+from svdp_gym import protocol as bm
 
 CASES = ("positive/thesis_quintic/nominal", "positive/thesis_quintic/sensor_noise", "positive/thesis_ramp/both")
 POLICIES = ("conservative", "high_performance", "agent")

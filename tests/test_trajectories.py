@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from svdp_gym import trajectories as tr
+from svdp_gym.task import trajectories as tr
 
 V = 0.1875
 

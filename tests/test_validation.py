@@ -16,14 +16,15 @@ import numpy as np
 import pytest
 
 import svdp_gym  # noqa: F401  (registers the env ids)
-from svdp_gym import trajectories as tr
-from svdp_gym.constants import CONTROL_PERIOD_S, END_STOP_TOLERANCE_M, NOMINAL
-from svdp_gym.parameters import (
+from svdp_gym.task import trajectories as tr
+from svdp_gym.constants import CONTROL_PERIOD_S, END_STOP_TOLERANCE_M
+from svdp_gym.plant.parameters import NOMINAL
+from svdp_gym.plant.parameters import (
     FRICTION_SCALE_RANGE, PARAMETER_RANGES, RandomizationRanges, SvdpParameters, check_randomization,
     check_table_coverage, randomize,
 )
-from svdp_gym.sensors import SensorConfig
-from svdp_gym.tables import load_tables
+from svdp_gym.task.sensors import SensorConfig
+from svdp_gym.plant.tables import load_tables
 
 POSITIVE = "svdp_gym/SvDP-Positive-v0"
 NEGATIVE = "svdp_gym/SvDP-Negative-v0"

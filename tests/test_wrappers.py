@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import svdp_gym  # noqa: F401
-from svdp_gym.wrappers import EPISODE_COST_KEY, MULTIPLIER_KEY, LagrangianReward
+from svdp_gym.task.wrappers import EPISODE_COST_KEY, MULTIPLIER_KEY, LagrangianReward
 
 NEGATIVE = "svdp_gym/SvDP-Negative-v0"
 ACTION_REPEAT = 20  # 287 agent steps per episode, so episodes end within a fast test

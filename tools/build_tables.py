@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""Build the lookup tables of the SvDP model (svdp_gym/data/*.csv).
+"""Build the lookup tables of the SvDP model (svdp_gym/plant/data/*.csv).
 
 The thesis ("Development of Control Strategies for the SvDP Concept") shows the
 pump efficiency maps, the PDV flow map, the spring check valve curve and the
@@ -12,7 +12,7 @@ one function below; its docstring lists the anchors it meets.
 
 The physical constants (areas, displacements, stroke, volumes, fluid, friction,
 servo speed limit, spring cracking pressure) come from
-``svdp_gym.parameters.SvdpParameters``; only the fit choices and the thesis'
+``svdp_gym.plant.parameters.SvdpParameters``; only the fit choices and the thesis'
 printed anchors are written here.
 
 Run ``python tools/build_tables.py`` from the repository root.  The output is
@@ -36,10 +36,10 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # run as a script from a checkout without installing
     sys.path.insert(0, str(ROOT))
 
-from svdp_gym import components  # noqa: E402
-from svdp_gym.parameters import BAR_TO_PA, RPM_TO_RAD_S, SvdpParameters  # noqa: E402
+from svdp_gym.plant import components  # noqa: E402
+from svdp_gym.plant.parameters import BAR_TO_PA, RPM_TO_RAD_S, SvdpParameters  # noqa: E402
 
-DATA_DIR = ROOT / "svdp_gym" / "data"
+DATA_DIR = ROOT / "svdp_gym" / "plant" / "data"
 
 BAR = BAR_TO_PA                  # Pa
 RPM = RPM_TO_RAD_S               # rad/s per rpm
@@ -466,7 +466,7 @@ def main():
         p = params[key]
         write_2d(name, [
             f"Volumetric efficiency of the {pump} gear pump, reconstruction of thesis figure "
-            f"{'2.5' if key == 'piston' else '2.6'} (built by tools/build_tables.py, see svdp_gym/data/README.md "
+            f"{'2.5' if key == 'piston' else '2.6'} (built by tools/build_tables.py, see svdp_gym/plant/data/README.md "
             "and docs/model.md).",
             f"rows: |shaft speed| in rad/s (0..{PUMP_SPEED_MAX_RPM:g} rpm every 125 rpm); columns: |pressure "
             "difference across the pump| in Pa (0..250 bar every 5 bar); values: eta, dimensionless 0..1.",
@@ -478,7 +478,7 @@ def main():
     (q35, g, m), q = table_pdv()
     write_2d("pdv_flow.csv", [
         "Static flow of the 2/2 proportional directional valve, direction 2->1, reconstruction of thesis "
-        "figures 2.3 and 5.8 (built by tools/build_tables.py, see svdp_gym/data/README.md and docs/model.md).",
+        "figures 2.3 and 5.8 (built by tools/build_tables.py, see svdp_gym/plant/data/README.md and docs/model.md).",
         "rows: spool position 0..1 (every 0.025); columns: pressure drop in Pa (0..250 bar every 5 bar); "
         "values: flow in m^3/s.",
         f"Q = Q_x(x)*sqrt(tanh(dp/{PDV_DP_C_BAR:g} bar)); Q_x = {q35:.6g}*(x/0.35)^{m:.6g} l/min below 35 %, "
@@ -488,7 +488,7 @@ def main():
     q_cv = table_spring_cv()
     write_1d("cv_spring_flow.csv", [
         "Static flow of the spring-loaded check valve S 30 A2.0 vs pressure drop, reconstruction of thesis "
-        "figure 2.4 curve (2) (built by tools/build_tables.py, see svdp_gym/data/README.md and docs/model.md).",
+        "figure 2.4 curve (2) (built by tools/build_tables.py, see svdp_gym/plant/data/README.md and docs/model.md).",
         "columns: pressure drop in Pa (0..6 bar every 0.05 bar), flow in m^3/s.",
         "dp(Q) = 2.5 bar + 1 bar*u + 1 bar*u^2 with u = Q/(450 l/min): cracks at 2.5 bar, 450 l/min at 4.5 bar.",
     ], "dp_pa,flow_m3_s", CV_DP_GRID_BAR * BAR, q_cv, fmt_val="%.6g")
@@ -497,7 +497,7 @@ def main():
     m0, a, l1, b = meq_z
     write_1d("equivalent_mass.csv", [
         "Equivalent mass of the backhoe link 4 acting on the piston, reconstruction of thesis figure 2.9 "
-        "(built by tools/build_tables.py, see svdp_gym/data/README.md and docs/model.md).",
+        "(built by tools/build_tables.py, see svdp_gym/plant/data/README.md and docs/model.md).",
         f"columns: piston position in m (0..{L_C:g} every 1 mm), equivalent mass in kg.",
         f"M = {m0:.6g} + {a:.6g}*exp(-x/{l1:.6g}) + {b:.6g}*exp(-({L_C:g}-x)/{MEQ_L2_M:g}) kg [x in m].",
     ], "x_m,M_eq_kg", POS_GRID_M, meq, fmt_val="%.4f")
@@ -506,7 +506,7 @@ def main():
     write_1d("gravity_force.csv", [
         "Gravity load on the piston, F_g(x_p) in eq. 2.1 (F_ext, positive = pushing against positive motion); "
         "smooth fit through anchors from the thesis' force balances (table 5.1, sections 3.2 and 10.3; "
-        "not eq. 2.21) (built by tools/build_tables.py, see svdp_gym/data/README.md and docs/model.md).",
+        "not eq. 2.21) (built by tools/build_tables.py, see svdp_gym/plant/data/README.md and docs/model.md).",
         f"columns: piston position in m (0..{L_C:g} every 1 mm), force in N.",
         "F = " + " + ".join(f"{c:.8g}*{t}" for c, t in zip(fg_c, ["1", "x", "x^2", "x^3", "exp(-x/0.08)"]))
         + " N [x in m].",

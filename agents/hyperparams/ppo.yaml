@@ -10,7 +10,7 @@
 # The residual job (the default until plain SAC, sac.yaml, did better on the validation
 # suite): residual RL on the conservative set, learning a feed-forward.
 # - env_kwargs: domain randomisation. Every episode draws a new reference (trajectory: random,
-#   svdp_gym.references), new plant parameters (randomize) and noisy position sensing with the
+#   svdp_gym.task.references), new plant parameters (randomize) and noisy position sensing with the
 #   SA2 velocity estimate (sensor_noise), so that the agent learns the distribution, not one
 #   trajectory. reward: velocity_error_scale_m_s 0.03 (env default 0.1 m/s) so that the
 #   conservative set's 8-50 mm/s errors cost 7-100 % of the tracking term instead of 1-25 %.

@@ -6,7 +6,7 @@
 #   an explicit eval_freq here or --eval-freq wins).
 # checkpoint_freq: CheckpointCallback period in agent steps.
 # validation: the periodic evaluation and the choice of best_model.zip, on a fixed sample of the
-#   VALIDATION suite (svdp_gym.benchmark): these trajectories of the run's env id under the run's
+#   VALIDATION suite (svdp_gym.protocol): these trajectories of the run's env id under the run's
 #   condition (nominal / sensor_noise / randomize / both, from its env kwargs), `seeds` seeds
 #   per stochastic case. Kept to three episodes so that an evaluation takes seconds.
 # test: the main job's report after training, on the TEST suite restricted to the run's env id

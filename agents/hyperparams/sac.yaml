@@ -9,7 +9,7 @@
 #
 # The default job: plain SAC on the whole observation, deciding every 10 ms.
 # - env_kwargs: domain randomisation. Every episode draws a new reference (trajectory: random,
-#   svdp_gym.references), new plant parameters (randomize) and noisy position sensing with the
+#   svdp_gym.task.references), new plant parameters (randomize) and noisy position sensing with the
 #   SA2 velocity estimate (sensor_noise), so that the agent learns the distribution, not one
 #   trajectory. action_repeat 10: the env holds the agent's action for 10 control periods.
 #   reward: velocity_error_scale_m_s 0.03 (env default 0.1 m/s) so that the conservative set's

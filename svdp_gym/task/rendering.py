@@ -20,7 +20,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
-from svdp_gym.constants import NOMINAL
+from svdp_gym.constants import RAD_S_TO_RPM
+from svdp_gym.plant.parameters import NOMINAL
 
 HISTORY_COLUMNS = ("t_s", "position_m", "reference_position_m", "velocity_m_s", "reference_velocity_m_s",
                    "p_piston_pa", "p_rod_pa", "servo_speed_rad_s", "valve_spool")
@@ -32,8 +33,7 @@ FRAME_SHAPE = (HEIGHT_PX, WIDTH_PX, 3)
 """Every frame is a uint8 RGB array of this shape, the first (empty history) included."""
 
 _DPI = 100
-_RAD_S_TO_RPM = 60.0 / (2.0 * math.pi)
-_PLOT_SCALES = np.array([1.0, 1e3, 1e3, 1e3, 1e3, 1e-5, 1e-5, _RAD_S_TO_RPM, 100.0])
+_PLOT_SCALES = np.array([1.0, 1e3, 1e3, 1e3, 1e3, 1e-5, 1e-5, RAD_S_TO_RPM, 100.0])
 """History column (SI) -> plot unit: s, mm, mm, mm/s, mm/s, bar, bar, rpm, %."""
 _SPOOL_RANGE_PCT = (-5.0, 105.0)
 _PRESSURE_AXIS_BAR = 100.0
@@ -88,7 +88,7 @@ def plot_ranges(duration_s: float, reference_velocity_m_s: np.ndarray, pressure_
     v_lo = min(float(v_ref.min()) if v_ref.size else 0.0, 0.0) - margin
     v_hi = max(float(v_ref.max()) if v_ref.size else 0.0, 0.0) + margin
     stroke_mm = stroke_m * 1e3
-    servo_rpm = 1.1 * servo_speed_limit_rad_s * _RAD_S_TO_RPM
+    servo_rpm = 1.1 * servo_speed_limit_rad_s * RAD_S_TO_RPM
     return PlotRanges(time_s=(0.0, duration_s), position_mm=(-0.02 * stroke_mm, 1.02 * stroke_mm),
                       velocity_mm_s=(v_lo, v_hi), pressure_bar=(0.0, max(_PRESSURE_AXIS_BAR, 2.0 * pressure_limit_bar)),
                       servo_rpm=(-servo_rpm, servo_rpm))

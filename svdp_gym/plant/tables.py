@@ -1,7 +1,7 @@
 """Lookup tables of the SvDP model (reconstructions of thesis figures 2.3-2.6, 2.9).
 
-The CSV files in ``svdp_gym/data`` are written by ``tools/build_tables.py``;
-``svdp_gym/data/README.md`` documents how each was built and which thesis
+The CSV files in ``svdp_gym/plant/data`` are written by ``tools/build_tables.py``;
+``svdp_gym/plant/data/README.md`` documents how each was built and which thesis
 anchors it meets, ``docs/model.md`` where the anchors come from.  All values are SI.  The thesis interpolates its tables
 linearly, and so does this module (the numba plant has its own kernels that
 rely on the grids being uniform and starting at 0).
@@ -67,7 +67,7 @@ class LookupTables:
 
 
 def _read_lines(name: str) -> list[str]:
-    text = (resources.files("svdp_gym") / "data" / name).read_text(encoding="utf-8")
+    text = (resources.files("svdp_gym.plant") / "data" / name).read_text(encoding="utf-8")
     return [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
 
 

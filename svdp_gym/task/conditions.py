@@ -38,15 +38,15 @@ from typing import Any
 
 import numpy as np
 
-from svdp_gym.constants import NOMINAL
-from svdp_gym.parameters import PARAMETER_RANGES, SvdpParameters
-from svdp_gym.sensors import FILTER_CUTOFF_RANGE_RAD_S, SensorConfig
+from svdp_gym.plant.parameters import NOMINAL
+from svdp_gym.plant.parameters import PARAMETER_RANGES, SvdpParameters
+from svdp_gym.task.sensors import FILTER_CUTOFF_RANGE_RAD_S, SensorConfig
 
 LAB_NOISE_STD_M = 5.9e-5
 """Position noise std that gives the filtered SA2 estimate 5.8 mm/s rms error on quintic(+1).
 
 Reproduce with:
-    python -c "from svdp_gym.conditions import LAB; from svdp_gym.sensors import calibrate_noise_std; print(calibrate_noise_std(config=LAB.sensor_config()))"
+    python -c "from svdp_gym.task.conditions import LAB; from svdp_gym.task.sensors import calibrate_noise_std; print(calibrate_noise_std(config=LAB.sensor_config()))"
 """
 
 LAB_FILTER_CUTOFF_RAD_S = 500.0
@@ -61,7 +61,7 @@ class LabConditions:
 
     servo_natural_frequency_hz, servo_damping: the loaded servo of section 2.2.1.
     position_noise_std_m: white noise on the measured position (section 8.2, calibrated).
-    sa2_delta_m_s2: SA2's delta (not printed; the env's default, see ``svdp_gym.sensors``).
+    sa2_delta_m_s2: SA2's delta (not printed; the env's default, see ``svdp_gym.task.sensors``).
     velocity_filter_cutoff_rad_s, velocity_filter_damping: the second-order low-pass on the
     SA2 estimate (section 8.2; damping not printed).
     """

@@ -39,7 +39,8 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from svdp_gym.constants import CONTROL_PERIOD_S, END_STOP_TOLERANCE_M, NOMINAL
+from svdp_gym.constants import CONTROL_PERIOD_S, END_STOP_TOLERANCE_M
+from svdp_gym.plant.parameters import NOMINAL
 
 CRUISE_SPEED_M_S = 0.1875
 """2500 rpm * 28 cm^3/rev / 6.2e-3 m^2 at 100 % efficiency (chapter 4)."""

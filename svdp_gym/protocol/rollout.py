@@ -6,7 +6,7 @@ SB3 models and the thesis baselines (``baselines.make``) both qualify. Nothing h
 torch, so the module is shared by ``baselines.evaluate`` and the RL training scripts.
 
 >>> import baselines
->>> from svdp_gym.evaluation import evaluate
+>>> from svdp_gym.protocol.rollout import evaluate
 >>> result = evaluate(baselines.make("high_performance", "positive"), "svdp_gym/SvDP-Positive-v0")
 >>> result.mean()["rms_velocity_error_mm_s"]  # doctest: +SKIP
 """
@@ -21,10 +21,9 @@ import gymnasium as gym
 import numpy as np
 
 import svdp_gym  # noqa: F401  (registers the env ids)
-from svdp_gym.constants import CONTROL_PERIOD_S, PRESSURE_LIMIT_BAR
-from svdp_gym.observation import INDEX, SCALES
+from svdp_gym.constants import CONTROL_PERIOD_S, PRESSURE_LIMIT_BAR, RAD_S_TO_RPM
+from svdp_gym.task.observation import INDEX, SCALES
 
-RAD_S_TO_RPM = 60.0 / (2.0 * math.pi)
 
 INFO_KEYS: tuple[str, ...] = (
     "piston_position_m",

@@ -9,7 +9,7 @@ Families, mixed with given probabilities (in the manner of a switched reference 
 
 * direction +1 / -1: one **stroke** in that direction: rest, accelerate, cruise, decelerate,
   dwell. ``quintic`` strokes blend the velocity along the 5th-order smoothstep of
-  :mod:`svdp_gym.trajectories` (continuous velocity and acceleration); ``ramp`` strokes step
+  :mod:`svdp_gym.task.trajectories` (continuous velocity and acceleration); ``ramp`` strokes step
   it (reported acceleration 0, as for the thesis ramps).
 * direction 0 (both directions): a **multi_segment** motion (2-5 strokes of alternating
   sign, each with its own length and speed, dwells between them) or a **sinusoid**
@@ -30,9 +30,10 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from svdp_gym.constants import CONTROL_PERIOD_S, NOMINAL
-from svdp_gym.parameters import SvdpParameters
-from svdp_gym.trajectories import (
+from svdp_gym.constants import CONTROL_PERIOD_S
+from svdp_gym.plant.parameters import NOMINAL
+from svdp_gym.plant.parameters import SvdpParameters
+from svdp_gym.task.trajectories import (
     KINDS,
     Trajectory,
     _smoothstep,

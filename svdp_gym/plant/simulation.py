@@ -1,9 +1,9 @@
 """The SvDP plant's Python API: the right-hand side as a function, open-loop runs, the 1 kHz plant.
 
 The dynamics are ``f(t, x, u, model) -> dx/dt`` (:func:`rhs`), the form scipy's ``solve_ivp``
-and python-control's ``nlsys`` take. The same numba kernel (:mod:`svdp_gym.model`) drives the
-fast integrator (:mod:`svdp_gym.integrator`; :func:`simulate`, :class:`SvdpPlant`), the
-reference solver, the steady-state solver and the linearisation (:mod:`svdp_gym.analysis`).
+and python-control's ``nlsys`` take. The same numba kernel (:mod:`svdp_gym.plant.model`) drives the
+fast integrator (:mod:`svdp_gym.plant.integrator`; :func:`simulate`, :class:`SvdpPlant`), the
+reference solver, the steady-state solver and the linearisation (:mod:`svdp_gym.plant.analysis`).
 
 State vector (SI units), see :data:`STATE_NAMES`; inputs ``u = [servo speed reference (rad/s),
 piston-side spool reference (0..1), rod-side spool reference (0..1)]``. The index constants,
@@ -17,11 +17,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from svdp_gym.constants import CONTROL_PERIOD_S
-from svdp_gym.integrator import (  # noqa: F401 (re-exported)
+from svdp_gym.plant.integrator import (  # noqa: F401 (re-exported)
     ABSOLUTE_TOLERANCE, ENERGY_NAMES, IMPLICIT_STATES, JACOBIAN_COLOURS, JACOBIAN_SPARSITY, N_ENERGY,
     RELATIVE_TOLERANCE, Workspace, advance, exact_states, jacobian_into, run_open_loop,
 )
-from svdp_gym.model import (  # noqa: F401 (re-exported)
+from svdp_gym.plant.model import (  # noqa: F401 (re-exported)
     A_BP, A_BPP, A_BR, A_BRP, A_DMEQ, A_EP, A_ER, A_FF, A_FG, A_FS, A_MEQ, A_QP1, A_QP1S, A_QP2, A_QP3, A_QP4,
     A_QP4S, A_QPL, A_QPP, A_QPV, A_QR1, A_QR1S, A_QR2, A_QR3, A_QR4, A_QR4S, A_QRL, A_QRP, A_QRV,
     ALGEBRAIC_NAMES, N_ALGEBRAIC, N_INPUTS, N_POWER, N_STATES, N_STORAGE, POWER_NAMES, STATE_NAMES, STATE_SCALE,
@@ -29,9 +29,21 @@ from svdp_gym.model import (  # noqa: F401 (re-exported)
     PlantModel, algebraic_into, as_model, chamber_volumes, compile_model, derivative_into, power_into, rhs_into,
     storage_into,
 )
-from svdp_gym.parameters import SvdpParameters
-from svdp_gym.tables import LookupTables
+from svdp_gym.plant.parameters import SvdpParameters
+from svdp_gym.plant.tables import LookupTables
 
+__all__ = [
+    'ABSOLUTE_TOLERANCE', 'ENERGY_NAMES', 'IMPLICIT_STATES', 'JACOBIAN_COLOURS', 'JACOBIAN_SPARSITY',
+    'N_ENERGY', 'RELATIVE_TOLERANCE', 'Workspace', 'advance', 'exact_states', 'jacobian_into',
+    'run_open_loop', 'A_BP', 'A_BPP', 'A_BR', 'A_BRP', 'A_DMEQ', 'A_EP', 'A_ER', 'A_FF', 'A_FG', 'A_FS',
+    'A_MEQ', 'A_QP1', 'A_QP1S', 'A_QP2', 'A_QP3', 'A_QP4', 'A_QP4S', 'A_QPL', 'A_QPP', 'A_QPV', 'A_QR1',
+    'A_QR1S', 'A_QR2', 'A_QR3', 'A_QR4', 'A_QR4S', 'A_QRL', 'A_QRP', 'A_QRV', 'ALGEBRAIC_NAMES',
+    'N_ALGEBRAIC', 'N_INPUTS', 'N_POWER', 'N_STATES', 'N_STORAGE', 'POWER_NAMES', 'STATE_NAMES',
+    'STATE_SCALE', 'STORAGE_NAMES', 'X_POS', 'X_PP', 'X_PPP', 'X_PR', 'X_PRP', 'X_QP1', 'X_QP4', 'X_QR1',
+    'X_QR4', 'X_SPP', 'X_SPR', 'X_VEL', 'X_W', 'X_WD', 'PlantModel', 'algebraic_into', 'as_model',
+    'chamber_volumes', 'compile_model', 'derivative_into', 'power_into', 'rhs_into', 'storage_into',
+    'DEFAULT_SUBSTEPS', 'simulate', 'rhs', 'algebraic', 'rest_state', 'StepClipping', 'SvdpPlant'
+]
 
 DEFAULT_SUBSTEPS = 1
 """Default ``substeps``: steps of at most one control period, shortened by the error control."""

@@ -19,12 +19,12 @@ solution for error control; one LU factorisation per step length.
   one step; a check valve opening inside a step, or the spring check valve's lagged flow
   overshooting it (eq. 2.14), is resolved with steps down to some 10 microseconds. The
   proposed step length carries over to the next period.
-- **Energy.** The power flows of :func:`svdp_gym.model.power_into` are quadrature states of the
+- **Energy.** The power flows of :func:`svdp_gym.plant.model.power_into` are quadrature states of the
   same W-method (their Jacobian rows left zero), so they are integrated to third order along
   the accepted steps; the stored energies are summed over the state changes the steps
   produce (:data:`ENERGY_NAMES`).
 
-The kernels take the packed model (``pv``, ``tabs`` of :class:`svdp_gym.model.PlantModel`) and
+The kernels take the packed model (``pv``, ``tabs`` of :class:`svdp_gym.plant.model.PlantModel`) and
 a :class:`Workspace` (Jacobian, factorisation, step length, and the right-hand side at the
 last state); :mod:`svdp_gym.plant` wraps them.
 """
@@ -36,7 +36,7 @@ import numpy as np
 from numba import njit
 
 from svdp_gym.constants import CONTROL_PERIOD_S
-from svdp_gym.model import (
+from svdp_gym.plant.model import (
     N_ALGEBRAIC, N_POWER, N_STATES, N_STORAGE, P_MDT, P_PATM, P_TPDV, P_WN, P_ZETA, STATE_SCALE, X_POS, X_PP,
     X_PPP, X_PR, X_PRP, X_QP1, X_QP4, X_QR1, X_QR4, X_SPP, X_SPR, X_VEL, X_W, X_WD, power_into, rhs_into,
     storage_into,
@@ -367,7 +367,7 @@ ENERGY_NAMES = (
 )
 """The energy ledger (J), running integrals since the plant's reset.
 
-Entries 0-10 integrate :data:`svdp_gym.model.POWER_NAMES` over time (see there for the sign of
+Entries 0-10 integrate :data:`svdp_gym.plant.model.POWER_NAMES` over time (see there for the sign of
 each); 11-13 are summed over the state changes of the accepted steps (trapezoids in the state):
 
 - ``compression_energy_j``: sum over the four volumes of int p V / beta(p) dp, the pressure

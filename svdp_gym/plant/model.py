@@ -8,7 +8,7 @@ as compile-time constants) and the packed parameter vector are all derived from 
 The right-hand side is split in two kernels: :func:`algebraic_into` evaluates every flow,
 bulk modulus and force at a state, :func:`derivative_into` the balance equations from
 them, so that the linearisation can hold chosen algebraic variables fixed
-(:mod:`svdp_gym.analysis`). :func:`rhs_into` composes both. :func:`power_into` and
+(:mod:`svdp_gym.plant.analysis`). :func:`rhs_into` composes both. :func:`power_into` and
 :func:`storage_into` give the power flows and stored-energy densities of the energy ledger.
 """
 from __future__ import annotations
@@ -20,9 +20,9 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from svdp_gym import components as c
-from svdp_gym.parameters import SvdpParameters
-from svdp_gym.tables import LookupTables, load_tables
+from svdp_gym.plant import components as c
+from svdp_gym.plant.parameters import SvdpParameters
+from svdp_gym.plant.tables import LookupTables, load_tables
 
 
 @dataclass(frozen=True)
@@ -282,7 +282,7 @@ P_MDT = _INDEX["P_MDT"]
 P_MLK = _INDEX["P_MLK"]
 
 SPRING_TABLE_CRACK_PA = 2.5e5
-"""Cracking pressure the spring check-valve table was built for (svdp_gym/data/README.md)."""
+"""Cracking pressure the spring check-valve table was built for (svdp_gym/plant/data/README.md)."""
 
 MOTORING_TRANSITION_PA = 1e4
 """Pressure difference over which the motoring-leakage option switches between the pumping and
@@ -482,7 +482,7 @@ POWER_NAMES: tuple[str, ...] = (
     "spring_check_valve_power_w", "check_valve_power_w", "suction_valve_power_w", "leakage_power_w",
     "tank_return_power_w", "piston_power_w", "friction_power_w", "end_stop_power_w",
 )
-"""The power flows of the energy ledger (:data:`svdp_gym.integrator.ENERGY_NAMES` integrates them).
+"""The power flows of the energy ledger (:data:`svdp_gym.plant.integrator.ENERGY_NAMES` integrates them).
 
 Entry 0 is what the pumps deliver to the fluid, sum Q (p_out - p_in) over both pumps (< 0 while
 the fluid drives them). Entries 1-6 are dissipated: Q times the pressure drop along Q in the

@@ -15,8 +15,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
-RPM_TO_RAD_S = 2.0 * math.pi / 60.0
-BAR_TO_PA = 1e5
+from svdp_gym.constants import BAR_TO_PA, RPM_TO_RAD_S  # noqa: F401 (re-exported)
+
 
 PARAMETER_RANGES: Mapping[str, tuple[float, float]] = MappingProxyType({
     # cylinder and load: a bore of 1.1-36 cm; rod_area_m2 < piston_area_m2 is checked too
@@ -218,8 +218,13 @@ class SvdpParameters:
         return self.rod_area_m2 / self.piston_area_m2
 
 
+NOMINAL = SvdpParameters()
+"""The thesis parameters (appendix A); read ``NOMINAL.stroke_m``, ``NOMINAL.servo_speed_limit_rad_s``: for
+the places that need the nominal value rather than an episode's (possibly randomised) one."""
+
+
 def check_table_coverage(params: SvdpParameters, tables: Any) -> None:
-    """Refuse parameters that reach outside the lookup tables (``svdp_gym.tables.LookupTables``).
+    """Refuse parameters that reach outside the lookup tables (``svdp_gym.plant.tables.LookupTables``).
 
     Why: the tables are clamped at their grid ends, so a stroke longer than the M_eq / F_g
     position grid, a servo limit beyond the pump maps' speed grid or a relief setting above

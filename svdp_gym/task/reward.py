@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from svdp_gym.constants import PRESSURE_LIMIT_BAR
-from svdp_gym.integrator import ENERGY_NAMES
+from svdp_gym.plant.integrator import ENERGY_NAMES
 
 BAR = 1e5
 
@@ -106,7 +106,7 @@ class EpisodeMetrics:
     """Running metrics over the trajectory's evaluation window (SI inside, mm and bar out).
 
     ``energy_start`` / ``energy_end`` are snapshots of the plant's energy ledger
-    (:data:`svdp_gym.integrator.ENERGY_NAMES`); :meth:`summary` reports each term's change over
+    (:data:`svdp_gym.plant.integrator.ENERGY_NAMES`); :meth:`summary` reports each term's change over
     the window under its ledger name, the pump's as ``hydraulic_energy_j``. Signs as in the
     ledger: losses > 0, stored and piston energies > 0 while they grow, and
     ``hydraulic_energy_j`` = valve + relief + spring check + check + suction + leakage + tank

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from svdp_gym.constants import NOMINAL
+from svdp_gym.plant.parameters import NOMINAL
 
 POSITION_SCALE_M = NOMINAL.stroke_m
 VELOCITY_SCALE_M_S = 0.25

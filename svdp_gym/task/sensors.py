@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from svdp_gym.constants import CONTROL_PERIOD_S
-from svdp_gym.trajectories import Trajectory, quintic
+from svdp_gym.task.trajectories import Trajectory, quintic
 
 SA2_TARGET_RMS_M_S = 5.8e-3
 """SA2 velocity-estimate rms error measured on the rig (section 8.2)."""
@@ -39,7 +39,7 @@ SA2_CALIBRATED_NOISE_STD_M = 9.4e-6
 """Position noise std giving SA2_TARGET_RMS_M_S with the default SensorConfig on quintic(+1).
 
 Reproduce with:
-    python -c "from svdp_gym.sensors import calibrate_noise_std; print(calibrate_noise_std())"
+    python -c "from svdp_gym.task.sensors import calibrate_noise_std; print(calibrate_noise_std())"
 """
 
 VELOCITY_SOURCES = ("sa2", "true")
