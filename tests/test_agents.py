@@ -300,6 +300,7 @@ def test_validation_sample_follows_the_run_conditions(env_kwargs, expected):
 
 
 @pytest.mark.slow
+@pytest.mark.compat
 def test_periodic_evaluation_logs_the_validation_sample_and_keeps_the_best_model(tmp_path):
     """Each evaluation appends a CSV row, records eval/* in the SB3 logger (here TensorBoard too);
     best_model.zip only when the pressure limit is kept no worse than the reference."""
@@ -451,6 +452,7 @@ def test_compare_is_the_suite_report_of_baselines_and_shipped_agents(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.compat
 def test_rl_zoo_trains_from_the_projects_conf_file(tmp_path):
     """rl-baselines3-zoo reads agents/hyperparams/sac.yaml as it is (the env kwargs of the
     default job: training distribution, 10 ms action repeat, reward scale) and trains 600 agent steps."""

@@ -21,6 +21,8 @@ import yaml
 
 import svdp_gym
 
+pytestmark = pytest.mark.compat
+
 POSITIVE = "svdp_gym/SvDP-Positive-v0"
 NEGATIVE = "svdp_gym/SvDP-Negative-v0"
 IMPORTABLE = f"svdp_gym:{POSITIVE}"

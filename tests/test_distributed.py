@@ -19,6 +19,8 @@ from pathlib import Path
 import pytest
 
 pytest.importorskip("ray.tune")
+
+pytestmark = pytest.mark.distributed
 import ray  # noqa: E402
 
 from agents import distributed as dist  # noqa: E402

@@ -12,6 +12,8 @@ import gymnasium as gym
 import pytest
 
 pytest.importorskip("ray.rllib")
+
+pytestmark = pytest.mark.distributed
 import ray  # noqa: E402
 from ray.rllib.algorithms.ppo import PPOConfig  # noqa: E402
 from ray.rllib.core.rl_module.default_model_config import DefaultModelConfig  # noqa: E402

@@ -16,6 +16,8 @@ import numpy as np
 import pytest
 
 pytest.importorskip("ray.rllib")
+
+pytestmark = pytest.mark.distributed
 import ray  # noqa: E402
 from ray.rllib.algorithms.ppo import PPOConfig  # noqa: E402
 from ray.rllib.core.rl_module.default_model_config import DefaultModelConfig  # noqa: E402
