@@ -35,10 +35,11 @@ def test_suite_holds_every_id_family_and_condition(suites, name):
     assert len(set(names)) == len(names)
     for direction in ("positive", "negative", "full"):
         trajs = _trajectory_names(s, direction)
-        assert {"thesis_quintic", "thesis_ramp"} <= trajs
+        thesis_shaped = {"thesis_quintic", "thesis_ramp"} if name == "test" else {"quintic_0.9x", "ramp_0.9x"}
+        assert thesis_shaped <= trajs
         for traj in trajs:
             conditions = {c.condition for c in s.cases if c.name.split("/")[:2] == [direction, traj]}
-            expected = bm.THESIS_CONDITIONS if traj.startswith("thesis") else bm.OTHER_CONDITIONS
+            expected = bm.THESIS_CONDITIONS if traj in thesis_shaped else bm.OTHER_CONDITIONS
             assert conditions == set(expected)
     assert {"sinusoid", "multi_segment"} <= _trajectory_names(s, "full")
     for c in s.cases:
@@ -73,18 +74,34 @@ def test_every_case_stays_in_the_stroke_and_within_the_pump_limit(suites):
             assert "family" in t.description
 
 
-def test_validation_and_test_share_only_the_thesis_trajectories(suites):
+def _same_episode(a: bm.Case, b: bm.Case) -> bool:
+    """Two cases share an episode: same id, reference and condition, and a common seed (a
+    deterministic case's one episode does not depend on its seed)."""
+    if a.env_id != b.env_id or a.condition != b.condition or a.trajectory != b.trajectory:
+        return False
+    return not bm.CONDITIONS[a.condition].stochastic or bool(set(a.seeds) & set(b.seeds))
+
+
+def test_no_validation_episode_equals_a_test_episode(suites):
+    """Selection on validation must not see a test episode: the thesis trajectories are test
+    cases only, and validation's own trajectories differ from every test trajectory."""
     val, test = suites["validation"], suites["test"]
-    by_name = {c.name: c for c in val.cases}
-    for c in test.cases:
-        other = [v for v in val.cases if v.direction == c.direction and v.trajectory == c.trajectory]
-        if c.thesis:
-            assert by_name[c.name].trajectory == c.trajectory  # the same published trajectory
-        else:
-            assert not other, f"{c.name} also in the validation suite"
-    held_out_val = {c.name.split("/", 1)[1] for c in val.cases if not c.thesis}
-    held_out_test = {c.name.split("/", 1)[1] for c in test.cases if not c.thesis}
-    assert held_out_val and held_out_test
+    shared = [(v.name, c.name) for v in val.cases for c in test.cases if _same_episode(v, c)]
+    assert not shared
+    assert not any(c.thesis for c in val.cases)
+    assert {c.name.split("/")[1] for c in test.cases if c.thesis} == {"thesis_quintic", "thesis_ramp"}
+    test_refs = [c.trajectory for c in test.cases]
+    assert not any(v.trajectory == t for v in val.cases for t in test_refs)
+
+
+def test_the_episode_check_sees_a_shared_episode():
+    """_same_episode is not vacuous: the same deterministic case under two seeds is one episode."""
+    traj = tr.quintic(1)
+    a = bm.Case("positive/q/nominal", "svdp_gym/SvDP-Positive-v0", traj, "nominal", (1_000_000,))
+    b = bm.Case("positive/q/nominal", "svdp_gym/SvDP-Positive-v0", traj, "nominal", (2_000_000,))
+    c = bm.Case("positive/q/both", "svdp_gym/SvDP-Positive-v0", traj, "both", (2_000_000,))
+    d = bm.Case("positive/q/both", "svdp_gym/SvDP-Positive-v0", traj, "both", (1_000_000,))
+    assert _same_episode(a, b) and not _same_episode(c, d) and _same_episode(c, c)
 
 
 def test_seed_ranges_are_disjoint_and_used_as_documented(suites):
@@ -214,6 +231,8 @@ def test_report_json_layout(tmp_path):
     assert blended["cases"]["positive/a/both"]["metrics"] is None  # n/a
     assert blended["aggregate"]["rms_velocity_error_ratio_geomean"]["mean"] == pytest.approx(0.25)
     assert blended["aggregate"]["held_out_rms_velocity_error_ratio_geomean"] is None  # its one case is a thesis case
+    assert blended["aggregate"]["thesis_rms_velocity_error_ratio_geomean"]["mean"] == pytest.approx(0.25)
+    assert cons["aggregate"]["held_out_rms_velocity_error_ratio_geomean"]["mean"] == pytest.approx(1.0)
     assert cons["aggregate"]["rms_velocity_error_ratio_geomean"]["mean"] == pytest.approx(1.0)
     assert loaded["cases"]["full/b/nominal"]["thesis"] is True
 
@@ -225,6 +244,25 @@ def test_markdown_and_plot(tmp_path):
     assert "positive/a/both" in text and "n/a" in text and "0.250" in text
     assert "2.00 [" in text  # mean with its interval
     assert paths["png"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "**Reduced run**: 2 of the suite's 26 cases" in text  # two made-up cases of the test suite
+
+
+def _fake_report(the_suite: bm.Suite) -> dict:
+    results = {(0, c, s): {**{k: 1.0 for k in bm.METRICS}, "terminated": 0.0}
+               for c, case in enumerate(the_suite.cases) for s in case.seeds}
+    return bm.build_report(the_suite, [("conservative", "conservative")], results, n_resamples=10)
+
+
+def test_a_reduced_run_says_so_and_a_whole_id_does_not():
+    whole = bm.get_suite("test", episodes=2)
+    one_id = bm.Suite("test", whole.purpose, tuple(c for c in whole.cases if c.direction == "negative"))
+    assert bm.reduction(_fake_report(one_id)) == "2 of 10 seeds per stochastic case"
+    full_seeds = bm.get_suite("test")
+    negative = bm.Suite("test", full_seeds.purpose, tuple(c for c in full_seeds.cases if c.direction == "negative"))
+    assert bm.reduction(_fake_report(negative)) is None
+    fewer = bm.Suite("test", full_seeds.purpose, negative.cases[:3])
+    assert bm.reduction(_fake_report(fewer)) == "3 of the suite's 14 cases of svdp_gym/SvDP-Negative-v0"
+    assert "Reduced run" not in bm.markdown(_fake_report(negative))
 
 
 # ----------------------------------------------------------------------------- runner

@@ -11,7 +11,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from svdp_gym.protocol.suites import (
-    BOOTSTRAP_RESAMPLES, BOOTSTRAP_SEED, METRICS, REFERENCE_POLICY, SEED_RANGES, Case, Suite,
+    BOOTSTRAP_RESAMPLES, BOOTSTRAP_SEED, METRICS, REFERENCE_POLICY, SEED_RANGES, Case, Suite, get_suite,
 )
 
 
@@ -118,6 +118,7 @@ def _aggregate(name: str, per_seed: Mapping[str, Mapping[str, list[dict] | None]
         "cases_terminated": sum(any(e["terminated"] > 0 for e in mine[c.name]) for c in applicable),
         "rms_velocity_error_ratio_geomean": None,
         "held_out_rms_velocity_error_ratio_geomean": None,
+        "thesis_rms_velocity_error_ratio_geomean": None,
     }
     if reference not in per_seed:
         out["note"] = f"{reference!r} was not run, so there is no ratio"
@@ -127,9 +128,9 @@ def _aggregate(name: str, per_seed: Mapping[str, Mapping[str, list[dict] | None]
     pairs = {c.name: ([e[key] for e in mine[c.name]], [e[key] for e in per_seed[reference][c.name]]) for c in both}
     if pairs:
         out["rms_velocity_error_ratio_geomean"] = ratio_geomean(list(pairs.values()), n_resamples)
-    held_out = [pairs[c.name] for c in both if not c.thesis]
-    if held_out:
-        out["held_out_rms_velocity_error_ratio_geomean"] = ratio_geomean(held_out, n_resamples)
+    for key, subset in (("held_out", [c for c in both if not c.thesis]), ("thesis", [c for c in both if c.thesis])):
+        if subset:
+            out[f"{key}_rms_velocity_error_ratio_geomean"] = ratio_geomean([pairs[c.name] for c in subset], n_resamples)
     return out
 
 
@@ -159,6 +160,24 @@ _COLUMNS = (("rms_velocity_error_mm_s", "rms v err [mm/s]", 2), ("rms_position_e
             ("valve_throttled_energy_j", "valve E [J]", 0), ("hydraulic_energy_j", "pump E [J]", 0))
 
 
+def reduction(report: Mapping) -> str | None:
+    """How a report falls short of its named suite on the ids it ran (fewer cases or seeds), or None."""
+    try:
+        whole = get_suite(report["suite"])
+    except ValueError:
+        return None
+    ids = {case["env_id"] for case in report["cases"].values()}
+    full = {c.name: len(c.seeds) for c in whole.cases if c.env_id in ids}
+    ran = {name: len(case["seeds"]) for name, case in report["cases"].items()}
+    notes = []
+    if set(ran) != set(full):
+        notes.append(f"{len(ran)} of the suite's {len(full)} cases of {', '.join(sorted(ids))}")
+    fewer = sorted({n for name, n in ran.items() if name in full and n < full[name]})
+    if fewer:
+        notes.append(f"{'/'.join(map(str, fewer))} of {max(full.values())} seeds per stochastic case")
+    return ", ".join(notes) or None
+
+
 def markdown(report: Mapping) -> str:
     """Readable tables: the aggregate, rms velocity error per case and policy, then per-policy details."""
     from svdp_gym.protocol.rollout import format_table
@@ -167,16 +186,22 @@ def markdown(report: Mapping) -> str:
     purpose = report.get("purpose")
     lines = [f"# Benchmark: {report['suite']} suite" + (f", for {purpose}" if purpose else ""), "",
              "Mean over the case's episodes with the 95 % bootstrap interval in brackets (none for a single, "
-             "deterministic episode); n/a: the policy does not exist for that id.", "", "## Aggregate", ""]
+             "deterministic episode); n/a: the policy does not exist for that id.", ""]
+    reduced = reduction(report)
+    if reduced:
+        lines += [f"**Reduced run**: {reduced}; not the suite's figure.", ""]
+    lines += ["## Aggregate", ""]
     rows = []
     for name, entry in policies.items():
         agg = entry["aggregate"]
         rows.append({"policy": name, "all": _fmt(agg["rms_velocity_error_ratio_geomean"], 3),
+                     "thesis": _fmt(agg.get("thesis_rms_velocity_error_ratio_geomean"), 3),
                      "held": _fmt(agg["held_out_rms_velocity_error_ratio_geomean"], 3),
                      "cases": str(agg["cases"]), "term": str(agg["cases_terminated"])})
     ref_name = next(iter(policies.values()))["aggregate"]["reference"] if policies else REFERENCE_POLICY
     lines.append(format_table(rows, [("policy", "policy"), ("all", f"rms v err / {ref_name} (geo. mean, all cases)"),
-                                     ("held", "same, held-out cases"), ("cases", "cases"),
+                                     ("thesis", "same, thesis cases"), ("held", "same, other cases"),
+                                     ("cases", "cases"),
                                      ("term", "cases with a termination")]))
     lines += ["", "## rms velocity error [mm/s] per case", ""]
     rows = []

@@ -20,10 +20,12 @@ thesis' 187.5 mm/s over partial and shifted strokes and at the pumps' speed limi
 the 28 cc pump's ideal flow gives moving out, 226 mm/s, and than the plant reaches moving in
 at full servo speed, 229 mm/s, see tests/test_references.py), and for the full id a sinusoid
 and a multi-segment motion. The validation cases
-use other speeds, positions and blends than the test cases. The **thesis trajectories are in
-both suites on purpose**: they are the published comparison points, so the nominal thesis
-episodes of the two suites are the same episode (deterministic), and the aggregate reports
-a held-out figure over the other cases as well.
+use other speeds, positions and blends than the test cases. The **thesis trajectories are test
+cases only**: they are the published comparison points, and no validation episode equals a test
+episode (``tests/test_benchmark.py`` checks it). Validation has thesis-shaped strokes of its own
+instead (quintic and ramp, 120 -> 630 mm at 0.9x the thesis speed, all four conditions). The
+report gives the aggregate over all cases (none of them seen by validation) and, beside it,
+over the thesis cases and over the others.
 
 Conditions: ``nominal`` (ideal sensors, nominal plant, deterministic: one episode),
 ``sensor_noise`` (section 8.2 position noise and the SA2 estimate), ``randomize`` (plant
@@ -96,7 +98,7 @@ class Condition:
 CONDITIONS = {c.name: c for c in (Condition("nominal", False, False), Condition("sensor_noise", True, False),
                                   Condition("randomize", False, True), Condition("both", True, True))}
 THESIS_CONDITIONS = ("nominal", "sensor_noise", "randomize", "both")
-"""Conditions of the thesis trajectories."""
+"""Conditions of the thesis trajectories (and of the validation suite's thesis-shaped strokes)."""
 OTHER_CONDITIONS = ("nominal", "both")
 """Conditions of the other trajectories (kept short so a test run takes minutes)."""
 
@@ -158,6 +160,9 @@ class Suite:
 
 _V = tr.CRUISE_SPEED_M_S
 _SHORT = dict(initial_rest_s=0.5, final_dwell_s=1.0)
+_LOW, _HIGH = 0.12, 0.63
+"""The validation suite's thesis-shaped strokes: inside the thesis' 100 -> 650 mm, 20 mm from each end."""
+_V_THESIS_LIKE = 0.9 * tr.CRUISE_SPEED_M_S
 
 
 def _thesis(builder: Callable[[], Trajectory], kind: str) -> Trajectory:
@@ -166,50 +171,51 @@ def _thesis(builder: Callable[[], Trajectory], kind: str) -> Trajectory:
                                                "blend_s": tr.BLEND_TIME_S if kind == "quintic" else 0.0})
 
 
-def _trajectories(suite: str) -> dict[str, list[tuple[str, Trajectory, bool]]]:
-    """(name, trajectory, is_thesis) per direction; the two suites differ except for the thesis ones."""
+def _trajectories(suite: str) -> dict[str, list[tuple[str, Trajectory, bool, tuple[str, ...]]]]:
+    """(name, trajectory, is_thesis, conditions) per direction. The thesis trajectories are test cases only;
+    validation has its own thesis-shaped strokes, so no validation episode equals a test one."""
     lim_p, lim_n = ref.speed_limit_m_s(1), ref.speed_limit_m_s(-1)
-    out: dict[str, list[tuple[str, Trajectory, bool]]] = {
-        "positive": [("thesis_quintic", _thesis(lambda: tr.quintic(1), "quintic"), True),
-                     ("thesis_ramp", _thesis(lambda: tr.ramp(1), "ramp"), True)],
-        "negative": [("thesis_quintic", _thesis(lambda: tr.quintic(-1), "quintic"), True),
-                     ("thesis_ramp", _thesis(lambda: tr.ramp(-1), "ramp"), True)],
-        "full": [("thesis_quintic", _thesis(lambda: tr.full("quintic"), "quintic"), True),
-                 ("thesis_ramp", _thesis(lambda: tr.full("ramp"), "ramp"), True)],
-    }
     s = ref.stroke
     if suite == "test":
-        out["positive"] += [
-            ("slow_partial_0.25x", s(0.30, 0.45, 0.25 * _V, blend_time_s=0.8, **_SHORT), False),
-            ("half_shifted_0.5x", s(0.45, 0.80, 0.5 * _V, blend_time_s=0.8, **_SHORT), False),
-            ("fast_limit", s(0.05, 0.80, lim_p, blend_time_s=1.0, **_SHORT), False),
-        ]
-        out["negative"] += [
-            ("slow_partial_0.25x", s(0.60, 0.45, 0.25 * _V, blend_time_s=0.8, **_SHORT), False),
-            ("half_shifted_0.5x", s(0.80, 0.45, 0.5 * _V, blend_time_s=0.8, **_SHORT), False),
-            ("fast_limit", s(0.80, 0.05, lim_n, blend_time_s=1.0, **_SHORT), False),
-        ]
-        out["full"] += [
-            ("sinusoid", ref.sinusoid(0.45, 0.20, 0.15, 1, start="low", **_SHORT), False),
-            ("multi_segment", ref.multi_segment(0.15, [0.60, 0.35, 0.55], [0.15, 0.20, 0.06], [0.5, 0.5, 1.0],
-                                                blend_time_s=0.5, initial_rest_s=0.5), False),
-        ]
+        out: dict[str, list[tuple[str, Trajectory, bool, tuple[str, ...]]]] = {
+            "positive": [("thesis_quintic", _thesis(lambda: tr.quintic(1), "quintic"), True, THESIS_CONDITIONS),
+                         ("thesis_ramp", _thesis(lambda: tr.ramp(1), "ramp"), True, THESIS_CONDITIONS),
+                         ("slow_partial_0.25x", s(0.30, 0.45, 0.25 * _V, blend_time_s=0.8, **_SHORT), False, OTHER_CONDITIONS),
+                         ("half_shifted_0.5x", s(0.45, 0.80, 0.5 * _V, blend_time_s=0.8, **_SHORT), False, OTHER_CONDITIONS),
+                         ("fast_limit", s(0.05, 0.80, lim_p, blend_time_s=1.0, **_SHORT), False, OTHER_CONDITIONS)],
+            "negative": [("thesis_quintic", _thesis(lambda: tr.quintic(-1), "quintic"), True, THESIS_CONDITIONS),
+                         ("thesis_ramp", _thesis(lambda: tr.ramp(-1), "ramp"), True, THESIS_CONDITIONS),
+                         ("slow_partial_0.25x", s(0.60, 0.45, 0.25 * _V, blend_time_s=0.8, **_SHORT), False, OTHER_CONDITIONS),
+                         ("half_shifted_0.5x", s(0.80, 0.45, 0.5 * _V, blend_time_s=0.8, **_SHORT), False, OTHER_CONDITIONS),
+                         ("fast_limit", s(0.80, 0.05, lim_n, blend_time_s=1.0, **_SHORT), False, OTHER_CONDITIONS)],
+            "full": [("thesis_quintic", _thesis(lambda: tr.full("quintic"), "quintic"), True, THESIS_CONDITIONS),
+                     ("thesis_ramp", _thesis(lambda: tr.full("ramp"), "ramp"), True, THESIS_CONDITIONS),
+                     ("sinusoid", ref.sinusoid(0.45, 0.20, 0.15, 1, start="low", **_SHORT), False, OTHER_CONDITIONS),
+                     ("multi_segment", ref.multi_segment(0.15, [0.60, 0.35, 0.55], [0.15, 0.20, 0.06], [0.5, 0.5, 1.0],
+                                                         blend_time_s=0.5, initial_rest_s=0.5), False, OTHER_CONDITIONS)],
+        }
     elif suite == "validation":
-        out["positive"] += [
-            ("slow_partial_0.35x", s(0.55, 0.75, 0.35 * _V, blend_time_s=0.6, **_SHORT), False),
-            ("half_shifted_0.6x", s(0.15, 0.50, 0.6 * _V, blend_time_s=0.6, **_SHORT), False),
-            ("fast_1.04x", s(0.08, 0.78, 1.04 * _V, blend_time_s=0.6, **_SHORT), False),
-        ]
-        out["negative"] += [
-            ("slow_partial_0.35x", s(0.30, 0.10, 0.35 * _V, blend_time_s=0.6, **_SHORT), False),
-            ("half_shifted_0.6x", s(0.75, 0.40, 0.6 * _V, blend_time_s=0.6, **_SHORT), False),
-            ("fast_1.04x", s(0.78, 0.08, 1.04 * _V, blend_time_s=0.6, **_SHORT), False),
-        ]
-        out["full"] += [
-            ("sinusoid", ref.sinusoid(0.40, 0.15, 0.20, 1, start="high", **_SHORT), False),
-            ("multi_segment", ref.multi_segment(0.70, [0.30, 0.55, 0.20], [0.18, 0.08, 0.12], [0.5, 0.5, 1.0],
-                                                blend_time_s=0.6, initial_rest_s=0.5), False),
-        ]
+        def both_ways(kind: str) -> Trajectory:
+            return ref.multi_segment(_LOW, [_HIGH, _LOW], [_V_THESIS_LIKE] * 2, [1.0, 0.5], kind=kind,
+                                     blend_time_s=0.8, initial_rest_s=1.0, name=f"both_ways_{kind}")
+
+        out = {
+            "positive": [("quintic_0.9x", s(_LOW, _HIGH, _V_THESIS_LIKE, blend_time_s=0.8), False, THESIS_CONDITIONS),
+                         ("ramp_0.9x", s(_LOW, _HIGH, _V_THESIS_LIKE, kind="ramp"), False, THESIS_CONDITIONS),
+                         ("slow_partial_0.35x", s(0.55, 0.75, 0.35 * _V, blend_time_s=0.6, **_SHORT), False, OTHER_CONDITIONS),
+                         ("half_shifted_0.6x", s(0.15, 0.50, 0.6 * _V, blend_time_s=0.6, **_SHORT), False, OTHER_CONDITIONS),
+                         ("fast_1.04x", s(0.08, 0.78, 1.04 * _V, blend_time_s=0.6, **_SHORT), False, OTHER_CONDITIONS)],
+            "negative": [("quintic_0.9x", s(_HIGH, _LOW, _V_THESIS_LIKE, blend_time_s=0.8), False, THESIS_CONDITIONS),
+                         ("ramp_0.9x", s(_HIGH, _LOW, _V_THESIS_LIKE, kind="ramp"), False, THESIS_CONDITIONS),
+                         ("slow_partial_0.35x", s(0.30, 0.10, 0.35 * _V, blend_time_s=0.6, **_SHORT), False, OTHER_CONDITIONS),
+                         ("half_shifted_0.6x", s(0.75, 0.40, 0.6 * _V, blend_time_s=0.6, **_SHORT), False, OTHER_CONDITIONS),
+                         ("fast_1.04x", s(0.78, 0.08, 1.04 * _V, blend_time_s=0.6, **_SHORT), False, OTHER_CONDITIONS)],
+            "full": [("quintic_0.9x", both_ways("quintic"), False, THESIS_CONDITIONS),
+                     ("ramp_0.9x", both_ways("ramp"), False, THESIS_CONDITIONS),
+                     ("sinusoid", ref.sinusoid(0.40, 0.15, 0.20, 1, start="high", **_SHORT), False, OTHER_CONDITIONS),
+                     ("multi_segment", ref.multi_segment(0.70, [0.30, 0.55, 0.20], [0.18, 0.08, 0.12], [0.5, 0.5, 1.0],
+                                                         blend_time_s=0.6, initial_rest_s=0.5), False, OTHER_CONDITIONS)],
+        }
     else:
         raise ValueError(f"suite must be one of {SUITES}, got {suite!r}")
     assert lim_p > 1.04 * _V and lim_n > 1.04 * _V  # every case speed is within the pumps' limit
@@ -230,8 +236,8 @@ def get_suite(name: str = "test", episodes: int | None = None) -> Suite:
     first = SEED_RANGES[name].start
     cases = []
     for direction, entries in _trajectories(name).items():
-        for traj_name, traj, thesis in entries:
-            for condition in (THESIS_CONDITIONS if thesis else OTHER_CONDITIONS):
+        for traj_name, traj, thesis, conditions in entries:
+            for condition in conditions:
                 seeds = tuple(range(first, first + n)) if CONDITIONS[condition].stochastic else (first,)
                 cases.append(Case(f"{direction}/{traj_name}/{condition}", ENV_ID_OF[direction], traj, condition,
                                   seeds, thesis))
