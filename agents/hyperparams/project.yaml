@@ -18,7 +18,7 @@ default:
   n_evaluations: 8
   checkpoint_freq: 25000
   validation:
-    trajectories: [thesis_quintic, thesis_ramp, fast_1.04x]
+    trajectories: [quintic_0.9x, ramp_0.9x, fast_1.04x]
     seeds: 1
   test:
     seeds: 10
@@ -26,4 +26,4 @@ default:
 
 svdp_gym/SvDP-Full-v0:
   validation:
-    trajectories: [thesis_quintic, sinusoid, multi_segment]
+    trajectories: [quintic_0.9x, sinusoid, multi_segment]
