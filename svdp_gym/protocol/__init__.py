@@ -11,9 +11,9 @@ from svdp_gym.protocol.suites import (  # noqa: F401
     CONDITIONS, THESIS_CONDITIONS, OTHER_CONDITIONS, Case, Suite, SUITES, PURPOSE, get_suite,
 )
 from svdp_gym.protocol.report import (  # noqa: F401
-    bootstrap_ci, summarize, ratio_geomean, build_report, write_json, reduction, markdown, write_markdown,
-    plot_report, write_report,
+    bootstrap_ci, summarize, ratio_geomean, format_stat, build_report, write_json, reduction, markdown,
+    write_markdown, plot_report, write_report,
 )
 from svdp_gym.protocol.runner import (  # noqa: F401
-    load_resolver, spec_name, run_suite,
+    load_resolver, spec_name, named_specs, run_suite,
 )

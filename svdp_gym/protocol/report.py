@@ -146,7 +146,8 @@ def write_json(report: Mapping, path: str | os.PathLike) -> Path:
     return path
 
 
-def _fmt(stat: Mapping | None, digits: int = 2) -> str:
+def format_stat(stat: Mapping | None, digits: int = 2) -> str:
+    """A ``{"mean", "ci95", "n"}`` statistic as ``mean [lo, hi]`` (the mean alone for one value), or n/a."""
     if stat is None:
         return "n/a"
     lo, hi = stat["ci95"]
@@ -194,9 +195,9 @@ def markdown(report: Mapping) -> str:
     rows = []
     for name, entry in policies.items():
         agg = entry["aggregate"]
-        rows.append({"policy": name, "all": _fmt(agg["rms_velocity_error_ratio_geomean"], 3),
-                     "thesis": _fmt(agg.get("thesis_rms_velocity_error_ratio_geomean"), 3),
-                     "held": _fmt(agg["held_out_rms_velocity_error_ratio_geomean"], 3),
+        rows.append({"policy": name, "all": format_stat(agg["rms_velocity_error_ratio_geomean"], 3),
+                     "thesis": format_stat(agg.get("thesis_rms_velocity_error_ratio_geomean"), 3),
+                     "held": format_stat(agg["held_out_rms_velocity_error_ratio_geomean"], 3),
                      "cases": str(agg["cases"]), "term": str(agg["cases_terminated"])})
     ref_name = next(iter(policies.values()))["aggregate"]["reference"] if policies else REFERENCE_POLICY
     lines.append(format_table(rows, [("policy", "policy"), ("all", f"rms v err / {ref_name} (geo. mean, all cases)"),
@@ -208,7 +209,7 @@ def markdown(report: Mapping) -> str:
     for case in report["cases"]:
         row = {"case": case}
         for name, entry in policies.items():
-            row[name] = _fmt(entry["cases"][case]["metrics"] and entry["cases"][case]["metrics"]["rms_velocity_error_mm_s"])
+            row[name] = format_stat(entry["cases"][case]["metrics"] and entry["cases"][case]["metrics"]["rms_velocity_error_mm_s"])
         rows.append(row)
     lines.append(format_table(rows, [("case", "case")] + [(n, n) for n in policies]))
     for name, entry in policies.items():
@@ -218,7 +219,7 @@ def markdown(report: Mapping) -> str:
             m = data["metrics"]
             row = {"case": case, "term": "n/a" if m is None else ("yes" if data["any_terminated"] else "no")}
             for key, _, digits in _COLUMNS:
-                row[key] = "n/a" if m is None else _fmt(m[key], digits)
+                row[key] = "n/a" if m is None else format_stat(m[key], digits)
             rows.append(row)
         lines.append(format_table(rows, [("case", "case")] + [(k, h) for k, h, _ in _COLUMNS] + [("term", "terminated")]))
     return "\n".join(lines) + "\n"

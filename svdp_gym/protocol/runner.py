@@ -102,7 +102,9 @@ def spec_name(spec: Any) -> str:
     raise TypeError(f"policy specs without a name must be str or paths, got {type(spec).__name__}; pass a dict name -> spec")
 
 
-def _named_specs(policy_specs: Mapping[str, Any] | Sequence[Any]) -> list[tuple[str, Any]]:
+def named_specs(policy_specs: Mapping[str, Any] | Sequence[Any]) -> list[tuple[str, Any]]:
+    """(name, spec) pairs of a mapping name -> spec or of a sequence of specs (named by :func:`spec_name`);
+    TypeError on a lone spec, ValueError on none or on a name given twice."""
     if isinstance(policy_specs, Mapping):
         named = [(str(k), v) for k, v in policy_specs.items()]
     elif isinstance(policy_specs, (str, os.PathLike)) or not isinstance(policy_specs, Iterable):
@@ -154,7 +156,7 @@ def run_suite(policy_specs: Mapping[str, Any] | Sequence[Any], suite: str | Suit
     per stochastic case (default 10). workers: processes (default: the available cores; 1 runs
     in this process). Figures do not depend on ``workers``.
     """
-    named = _named_specs(policy_specs)
+    named = named_specs(policy_specs)
     if isinstance(suite, Suite):
         if seeds is not None:
             raise ValueError("seeds applies to a named suite; a Suite object carries its own seeds")
