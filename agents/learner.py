@@ -1,0 +1,122 @@
+"""The SB3 learner of a run: the training envs (the zoo's wrappers, Monitor), the model, its logger and callbacks."""
+from __future__ import annotations
+
+import functools
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
+from stable_baselines3.common.logger import CSVOutputFormat, HumanOutputFormat, Logger, TensorBoardOutputFormat
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from .config import ConfigError, algo_class, build_env_kwargs, eval_policy_kwargs, import_object
+from .run_config import RunConfig
+
+
+@dataclass(frozen=True)
+class LinearSchedule:
+    """The zoo's ``lin_<value>``: ``value * progress_remaining`` (1 at the start, 0 at the end)."""
+
+    initial: float
+
+    def __call__(self, progress_remaining: float) -> float:
+        return progress_remaining * self.initial
+
+
+
+def wrap(env: gym.Env, wrappers: Sequence[tuple[str, Mapping[str, Any]]]) -> gym.Env:
+    """``env`` inside the zoo ``env_wrapper`` entries, innermost first (what the zoo does)."""
+    for path, kwargs in wrappers:
+        env = import_object(path, "env_wrapper")(env, **kwargs)
+    return env
+
+
+def make_training_env(config: RunConfig, rank: int) -> gym.Env:
+    """Env number ``rank`` of the run's vector env: the variant, its wrappers, Monitor, seeded."""
+    env = wrap(gym.make(config.env_id, **build_env_kwargs(config.env_kwargs)), config.env_wrapper)
+    env = Monitor(env)
+    env.reset(seed=config.seed + rank)
+    env.action_space.seed(config.seed + rank)
+    return env
+
+
+def training_vec_env(config: RunConfig) -> DummyVecEnv:
+    """The run's ``config.n_envs`` training envs in one DummyVecEnv, seeded from ``config.seed``."""
+    env = DummyVecEnv([functools.partial(make_training_env, config, i) for i in range(config.n_envs)])
+    env.seed(config.seed)
+    return env
+
+
+def checkpoint_callback(config: RunConfig, out: Path) -> CheckpointCallback:
+    """A checkpoint every ``config.checkpoint_freq`` agent steps into ``out/checkpoints``."""
+    return CheckpointCallback(max(config.checkpoint_freq // config.n_envs, 1), str(out / "checkpoints"),
+                              name_prefix="model")
+
+
+def constructor_kwargs(config: RunConfig, env) -> dict[str, Any]:
+    """The SB3 constructor kwargs: zoo strings evaluated, schedules and action noise built."""
+    kwargs = dict(config.hyperparams)
+    kwargs.pop("policy", None)
+    if "policy_kwargs" in kwargs:
+        kwargs["policy_kwargs"] = eval_policy_kwargs(kwargs["policy_kwargs"])
+    for key in ("learning_rate", "clip_range"):
+        value = kwargs.get(key)
+        if isinstance(value, str):
+            if value.startswith("lin_"):
+                kwargs[key] = LinearSchedule(float(value[4:]))
+            else:
+                try:
+                    kwargs[key] = float(value)  # YAML reads "1e-3" (no dot) as a string
+                except ValueError:
+                    raise ConfigError(f"{key} must be a number or lin_<number>, got {value!r}") from None
+    if isinstance(kwargs.get("train_freq"), list):
+        kwargs["train_freq"] = tuple(kwargs["train_freq"])
+    noise = config.action_noise
+    if noise:
+        n = env.action_space.shape[0]
+        sigma = noise["std"] * np.ones(n)
+        cls = NormalActionNoise if noise["type"] == "normal" else OrnsteinUhlenbeckActionNoise
+        kwargs["action_noise"] = cls(np.zeros(n), sigma)
+    return kwargs
+
+
+def build_model(config: RunConfig, env, tensorboard_log: str | Path | None = None) -> BaseAlgorithm:
+    """The SB3 model of ``config.algo`` on ``env`` (CPU)."""
+    kwargs = constructor_kwargs(config, env)
+    if tensorboard_log is not None:
+        kwargs["tensorboard_log"] = str(tensorboard_log)
+    try:
+        return algo_class(config.algo)(config.hyperparams.get("policy", "MlpPolicy"), env, seed=config.seed,
+                                       device="cpu", verbose=1, **kwargs)
+    except TypeError as exc:
+        raise ConfigError(f"bad hyperparameter for {config.algo}: {exc}") from None
+
+
+
+def make_logger(out: Path, tensorboard: str | Path | None = None, run_name: str = "run") -> Logger:
+    """SB3 logger: ``progress.csv`` in ``out``, stdout and, with ``tensorboard``, event files in
+    ``tensorboard/<run_name>`` (open with ``tensorboard --logdir tensorboard``)."""
+    formats = [CSVOutputFormat(str(out / "progress.csv")), HumanOutputFormat(sys.stdout)]
+    if tensorboard is not None:
+        tb_dir = Path(tensorboard) / run_name
+        tb_dir.mkdir(parents=True, exist_ok=True)
+        formats.append(TensorBoardOutputFormat(str(tb_dir)))
+    return Logger(str(out), formats)
+
+
+def extra_callbacks(config: RunConfig) -> list[BaseCallback]:
+    """The zoo ``callback`` entries, built with their kwargs."""
+    out = []
+    for path, kwargs in config.callbacks:
+        try:
+            out.append(import_object(path, "callback")(**kwargs))
+        except TypeError as exc:
+            raise ConfigError(f"callback {path}: {exc}") from None
+    return out

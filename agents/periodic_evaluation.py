@@ -1,0 +1,97 @@
+"""The periodic evaluation of a training run on the validation sample, and the choice of ``best_model.zip``."""
+from __future__ import annotations
+
+import csv
+import math
+import time
+from pathlib import Path
+from typing import Mapping
+
+from stable_baselines3.common.callbacks import BaseCallback
+
+import baselines
+from svdp_gym import protocol as bm
+
+from .residual import AgentPolicy
+from .run_config import RunConfig
+from .validation_sample import sample_episodes, summarise_sample, validation_sample
+
+
+class PeriodicEvaluation(BaseCallback):
+    """Like SB3's EvalCallback, on the validation suite: every ``config.eval_freq`` agent steps
+    (and at the end) run the deterministic policy on :func:`validation_sample` (1 ms env, default
+    reward), append the metrics to ``evaluations.csv``, record them in the SB3 logger as
+    ``eval/<key>`` (CSV, stdout and, with ``--tensorboard``, TensorBoard) and keep
+    ``best_model.zip``: the lowest geometric-mean rms velocity error among the evaluations
+    without a termination that, for a residual agent, exceed the pressure limit no more than
+    ``limit_ref`` (the residual baseline's figures on the same sample, :func:`limit_reference`).
+
+    ``reference``: the conservative baseline's episodes on the sample (computed at the first
+    evaluation when not given), for the ratio column.
+    """
+
+    keys = ("rms_velocity_error_mm_s", "rms_position_error_mm", "time_above_limit_s", "max_limit_excess_bar",
+            "hydraulic_energy_j", "valve_throttled_energy_j", "terminated")
+    logged = ("rms_velocity_error_ratio", "rms_velocity_error_geomean_mm_s", "rms_velocity_error_mm_s",
+              "rms_position_error_mm", "time_above_limit_s", "max_limit_excess_bar", "terminated")
+    """Keys also recorded in the SB3 logger as ``eval/<key>``."""
+
+    def __init__(self, config: RunConfig, out: Path, limit_ref: tuple[float, float] | None = None, *,
+                 reference: Mapping[str, list[dict[str, float]]] | None = None, verbose: int = 1) -> None:
+        super().__init__(verbose)
+        self.config = config
+        self.out = Path(out)
+        self.path = self.out / "evaluations.csv"
+        self.limit_ref = limit_ref
+        self.sample = validation_sample(config)
+        self.reference = reference
+        self.best = math.inf
+        self.last = 0
+        self.t0 = time.time()
+        self.case_names = [c.name for c in self.sample.cases]
+        self.columns = ["timesteps", "wall_s", "rms_velocity_error_ratio", "rms_velocity_error_geomean_mm_s",
+                        *self.keys, *(f"rms_velocity_error_mm_s:{c}" for c in self.case_names), "best"]
+        with open(self.path, "w", newline="") as f:
+            csv.writer(f).writerow(self.columns)
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps - self.last >= self.config.eval_freq:
+            self.last = self.num_timesteps
+            self.run()
+        return True
+
+    def _on_training_end(self) -> None:
+        if self.last != self.num_timesteps:
+            self.last = self.num_timesteps
+            self.run()
+
+    def policy(self) -> AgentPolicy:
+        c = self.config
+        return AgentPolicy(self.model, c.action_repeat, c.residual, c.residual_scale, c.direction,
+                           observation_keys=c.observation_keys)
+
+    def run(self) -> dict[str, float]:
+        """One evaluation now; returns the metrics (means over the sample's episodes, ratio, geomean)."""
+        t0 = time.time()
+        if self.reference is None:
+            self.reference = sample_episodes(baselines.make(bm.REFERENCE_POLICY, self.config.direction), self.sample)
+        m = summarise_sample(sample_episodes(self.policy(), self.sample), self.reference)
+        within_limit = self.limit_ref is None or (m["time_above_limit_s"] <= self.limit_ref[0] + 1e-9
+                                                  and m["max_limit_excess_bar"] <= self.limit_ref[1] + 1e-6)
+        best = within_limit and m["terminated"] == 0 and m["rms_velocity_error_geomean_mm_s"] < self.best
+        if best:
+            self.best = m["rms_velocity_error_geomean_mm_s"]
+            self.model.save(self.out / "best_model.zip")
+        with open(self.path, "a", newline="") as f:
+            csv.writer(f).writerow([self.num_timesteps, round(time.time() - self.t0, 1),
+                                    *(m.get(k, math.nan) for k in self.columns[2:-1]), int(best)])
+        for k in self.logged:
+            self.logger.record(f"eval/{k}", m.get(k, math.nan))
+        self.logger.record("eval/wall_s", round(time.time() - t0, 1))
+        self.logger.dump(self.num_timesteps)
+        if self.verbose:
+            print(f"validation sample at {self.num_timesteps} steps: rms v err / conservative "
+                  f"{m['rms_velocity_error_ratio']:.3f} (geo. mean {m['rms_velocity_error_geomean_mm_s']:.2f} mm/s, "
+                  f"{len(self.case_names)} cases){' new best' if best else ''} ({time.time() - t0:.0f} s)", flush=True)
+        return m
+
