@@ -7,13 +7,8 @@
 
 Controllers, discretisation and the figures against the thesis: docs/baselines.md.
 """
-from .controllers import (
-    CONTROLLER_DESIGNS,
-    BlendedController,
-    CascadeController,
-    ControllerDesign,
-    SwitchedController,
-)
+from .controllers import BlendedController, CascadeController, SwitchedController
+from .designs import CONTROLLER_DESIGNS, ControllerDesign
 from .policy import BaselinePolicy, available, make
 
 __all__ = [

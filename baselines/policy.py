@@ -19,13 +19,8 @@ from svdp_gym.constants import DIRECTION_SIGNS
 from svdp_gym.plant.parameters import NOMINAL
 from svdp_gym.task.observation import INDEX, PREVIEW_STEPS, SCALES, SIZE
 
-from .controllers import (
-    CONTROLLER_DESIGNS,
-    BlendedController,
-    CascadeController,
-    Signals,
-    SwitchedController,
-)
+from .controllers import BlendedController, CascadeController, Signals, SwitchedController
+from .designs import CONTROLLER_DESIGNS
 
 _PREVIEW_IDX = [INDEX[f"reference_velocity_preview_{k}ms"] for k in PREVIEW_STEPS]
 

@@ -1,8 +1,8 @@
-"""Evaluate the thesis controllers in the SvDP env against the published figures.
+"""The thesis controllers in the SvDP env against the thesis' simulated figures (acceptance table).
 
-    python -m baselines.evaluate                       # full table, runs/baselines/baselines.md + PNGs
-    python -m baselines.evaluate --out docs            # refresh docs/baselines.md (tables only) and its PNGs
-    python -m baselines.evaluate --quick --out /tmp/x  # the four directional quintic runs only
+    python -m studies.thesis_acceptance                       # full table, runs/baselines/baselines.md + PNGs
+    python -m studies.thesis_acceptance --out docs            # refresh docs/baselines.md (tables only) and its PNGs
+    python -m studies.thesis_acceptance --quick --out /tmp/x  # the four directional quintic runs only
 
 Every baseline runs the quintic and the ramp trajectory of its direction (conservative /
 high-performance + on SvDP-Positive-v0, - on SvDP-Negative-v0; blended and the switched
@@ -28,22 +28,17 @@ from pathlib import Path
 
 import numpy as np
 
-from svdp_gym.constants import ENV_IDS as _DIRECTION_OF_ENV_ID
-from svdp_gym.constants import PRESSURE_LIMIT_BAR
+from baselines import make
+from baselines.designs import CONTROLLER_DESIGNS, discretise
+from svdp_gym.constants import ENV_ID_OF, PRESSURE_LIMIT_BAR
 from svdp_gym.protocol.rollout import RAD_S_TO_RPM, EvaluationResult, evaluate, format_table, plot_run
 from svdp_gym.task.sensors import SA2Differentiator, SensorConfig
-
-from .controllers import CONTROLLER_DESIGNS, discretise
-from .policy import make
 
 TOLERANCE = 0.30
 """Acceptance band against the thesis' simulated figures: |ours / thesis - 1| <= 30 %."""
 
 DEFAULT_OUT = Path("runs") / "baselines"
-"""Where a plain ``python -m baselines.evaluate`` writes (git-ignored, never a tracked file)."""
-
-ENV_IDS = {direction: env_id for env_id, direction in _DIRECTION_OF_ENV_ID.items()}
-"""Motion direction -> registered env id (the inverse of ``svdp_gym.constants.ENV_IDS``)."""
+"""Where a plain ``python -m studies.thesis_acceptance`` writes (git-ignored, never a tracked file)."""
 
 # Thesis' simulated figures on the nonlinear model, (family, direction, trajectory) -> {metric key: value}:
 # cons+ section 7.1.3 (figures 7.7, 7.8), cons- section 7.2.5 (figures 7.17, 7.18),
@@ -80,7 +75,7 @@ class Run:
 
     @property
     def env_id(self) -> str:
-        return ENV_IDS[self.direction]
+        return ENV_ID_OF[self.direction]
 
     @property
     def slug(self) -> str:
@@ -120,6 +115,12 @@ def window_slice(env_id: str, trajectory: str, n_rows: int) -> slice:
     return slice(max(start - 1, 0), min(stop - 1, n_rows))
 
 
+def _first_pressurised_row(trace: dict[str, np.ndarray], rows: slice, threshold_bar: float) -> int | None:
+    """Index within ``rows`` of the first sample with p_p >= the threshold (None if never)."""
+    hit = np.nonzero(trace["p_piston_bar"][rows] >= threshold_bar)[0]
+    return int(hit[0]) if hit.size else None
+
+
 def pressurised_pp_error_bar(trace: dict[str, np.ndarray], rows: slice,
                              threshold_bar: float = PRESSURE_LIMIT_BAR) -> float:
     """RMS of p_p - 25 bar from the first time p_p reaches the threshold to the window end.
@@ -129,22 +130,21 @@ def pressurised_pp_error_bar(trace: dict[str, np.ndarray], rows: slice,
     imbalance pressurises the system; the thesis' 3.73 bar looks like the error while the
     pressure loop is working (figure 7.17, "held in the vicinity of the reference").
     """
-    p = trace["p_piston_bar"][rows]
-    hit = np.nonzero(p >= threshold_bar)[0]
-    if hit.size == 0:
+    first = _first_pressurised_row(trace, rows, threshold_bar)
+    if first is None:
         return math.nan
-    return float(np.sqrt(np.mean((p[hit[0]:] - PRESSURE_LIMIT_BAR) ** 2)))
+    p = trace["p_piston_bar"][rows]
+    return float(np.sqrt(np.mean((p[first:] - PRESSURE_LIMIT_BAR) ** 2)))
 
 
 def pressurisation_time_s(trace: dict[str, np.ndarray], rows: slice,
                           threshold_bar: float = PRESSURE_LIMIT_BAR) -> float:
     """Time from the window start until p_p first reaches the threshold (nan if never)."""
-    p = trace["p_piston_bar"][rows]
-    hit = np.nonzero(p >= threshold_bar)[0]
-    if hit.size == 0:
+    first = _first_pressurised_row(trace, rows, threshold_bar)
+    if first is None:
         return math.nan
     t = trace["time_s"][rows]
-    return float(t[hit[0]] - t[0])
+    return float(t[first] - t[0])
 
 
 def table_row(run: Run, result: EvaluationResult) -> dict:
@@ -209,7 +209,7 @@ def chatter(family: str, direction: str, trajectory: str = "quintic", seed: int 
     open_loop_*: SA2 on the noise-free run's position plus noise, and K_p times its error
     (the thesis' back-of-envelope 166 rpm = 3000 rad/s/(m/s) x 5.8 mm/s).
     """
-    env_id = ENV_IDS[direction]
+    env_id = ENV_ID_OF[direction]
     clean = evaluate(make(family, direction), env_id, {"trajectory": trajectory}, seed=seed, record_first=True)
     noisy = evaluate(make(family, direction), env_id, {"trajectory": trajectory, "sensor_noise": True},
                      seed=seed, record_first=True)
@@ -254,7 +254,7 @@ CHATTER_FORMATS = {"v_clean": ".2f", "v_noisy": ".2f", "v_ratio": ".2f", "x_clea
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m baselines.evaluate", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m studies.thesis_acceptance", description=__doc__.split("\n\n")[0])
     parser.add_argument("--episodes", type=int, default=1, help="episodes per run (seeds 0..n-1), default 1")
     parser.add_argument("--out", default=str(DEFAULT_OUT),
                         help=f"folder for baselines.md and the PNGs (default {DEFAULT_OUT}; "
@@ -276,7 +276,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(str(err))
     out.mkdir(parents=True, exist_ok=True)
     given = list(sys.argv[1:] if argv is None else argv)
-    command = " ".join(["python -m baselines.evaluate", *(shlex.quote(a) for a in given)])
+    command = " ".join(["python -m studies.thesis_acceptance", *(shlex.quote(a) for a in given)])
     t0 = time.time()
     rows = []
     for run in runs(args.quick):

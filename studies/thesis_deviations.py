@@ -1,29 +1,31 @@
 """Candidate causes of the gap between the env's quintic velocity errors and the thesis'.
 
-    python -m baselines.deviations
+    python -m studies.thesis_deviations
 
 The env's quintic errors of cons-, HP+ and HP- are 0.4-0.7x the thesis' simulated ones
 (sections 7.2.5, 7.3.2, 7.3.3) while they equal the thesis' own linear closed loop
-(``python -m baselines.design``). Each row below changes one thing, in the env or on the
+(``python -m studies.thesis_design``). Each row below changes one thing, in the env or on the
 linear model, and prints the rms velocity error of the four directional sets on the
 quintic trajectory of their direction (mm/s), next to the nominal env and the thesis. The
 analysis is in docs/baselines.md.
 """
 from __future__ import annotations
 
+import argparse
 import math
 from dataclasses import replace
 
 import numpy as np
 
-from svdp_gym.protocol.rollout import evaluate
+from baselines import make
+from baselines.designs import CONTROLLER_DESIGNS
+from svdp_gym.constants import ENV_ID_OF
 from svdp_gym.plant.parameters import SvdpParameters
+from svdp_gym.protocol.rollout import evaluate
 from svdp_gym.task.sensors import SensorConfig
 
-from .controllers import CONTROLLER_DESIGNS
-from .design import linear_quintic_errors
-from .evaluate import ENV_IDS, SHORT, SIGN, THESIS, window_slice
-from .policy import make
+from .linear_closed_loop import linear_quintic_errors
+from .thesis_acceptance import SHORT, SIGN, THESIS, window_slice
 
 SETS = [(family, direction) for family in ("conservative", "high_performance")
         for direction in ("positive", "negative")]
@@ -43,11 +45,11 @@ def env_errors(kwargs: dict) -> tuple[list[float], list[float]]:
     """Per set: rms velocity error over the window, and over its moving part only (v_ref != 0)."""
     window, moving = [], []
     for family, direction in SETS:
-        result = evaluate(make(family, direction), ENV_IDS[direction], {"trajectory": "quintic", **kwargs},
+        result = evaluate(make(family, direction), ENV_ID_OF[direction], {"trajectory": "quintic", **kwargs},
                           record_first=True)
         window.append(result.mean()["rms_velocity_error_mm_s"])
         trace = result.episodes[0].trace
-        rows = window_slice(ENV_IDS[direction], "quintic", len(trace["time_s"]))
+        rows = window_slice(ENV_ID_OF[direction], "quintic", len(trace["time_s"]))
         v_ref = trace["reference_velocity_m_s"][rows]
         err = (v_ref - trace["piston_velocity_m_s"][rows])[v_ref != 0.0]
         moving.append(1e3 * float(np.sqrt(np.mean(err ** 2))))
@@ -58,7 +60,10 @@ def linear_errors(key: str = "rms_velocity_error_mm_s", **kwargs) -> list[float]
     return [linear_quintic_errors(CONTROLLER_DESIGNS[f"{f}_{d}"], **kwargs)[key] for f, d in SETS]
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
+    """Print the rms velocity error of the four sets on the quintic under each candidate cause."""
+    parser = argparse.ArgumentParser(prog="python -m studies.thesis_deviations", description=__doc__.split("\n\n")[0])
+    parser.parse_args(argv)
     rows: list[tuple[str, list[float]]] = [
         ("thesis (nonlinear simulation)", [THESIS[(f, d, "quintic")]["rms_velocity_error_mm_s"] for f, d in SETS])]
     for label, kwargs in ENV_VARIANTS.items():

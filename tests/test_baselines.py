@@ -1,5 +1,5 @@
 """Thesis baseline controllers: design figures (chapter 7), discretisation (section 8.1),
-linear closed loop, policy API. The figures are printed by ``python -m baselines.design``."""
+linear closed loop, policy API. The figures are printed by ``python -m studies.thesis_design``."""
 from __future__ import annotations
 
 import pickle
@@ -10,27 +10,17 @@ import pytest
 from scipy import signal
 
 import baselines
-from baselines.controllers import (
-    CONTROLLER_DESIGNS,
-    BlendedController,
-    CascadeController,
-    discretise,
-)
-from baselines.design import (
-    PUBLISHED_DESIGN_FIGURES,
-    design_deviation,
-    design_figures,
-    discrete_vs_continuous,
-    linear_quintic_errors,
-    loop_figures,
-    tune_anti_windup,
-)
-from baselines.evaluate import THESIS
+from baselines.controllers import BlendedController, CascadeController
+from baselines.designs import CONTROLLER_DESIGNS, discretise
 from baselines.policy import observation_signals
 from svdp_gym.constants import CONTROL_PERIOD_S
 from svdp_gym.plant.parameters import NOMINAL
 from svdp_gym.task.observation import INDEX, SCALES, SIZE
 from svdp_gym.plant.parameters import RPM_TO_RAD_S
+from studies.linear_closed_loop import linear_quintic_errors, tune_anti_windup
+from studies.thesis_acceptance import THESIS
+from studies.thesis_design import PUBLISHED_DESIGN_FIGURES, design_deviation, design_figures, discrete_vs_continuous
+from studies.transfer_functions import loop_figures
 
 # --------------------------------------------------------------------------------------
 # Design figures vs chapter 7
@@ -370,13 +360,13 @@ def test_design_validation():
 
 
 # --------------------------------------------------------------------------------------
-# python -m baselines.evaluate output
+# python -m studies.thesis_acceptance output
 # --------------------------------------------------------------------------------------
 
 def test_write_markdown_keeps_the_hand_written_text(tmp_path):
     from types import SimpleNamespace
 
-    from baselines.evaluate import MARKER_CHATTER, MARKER_TABLE, write_markdown
+    from studies.thesis_acceptance import MARKER_CHATTER, MARKER_TABLE, write_markdown
 
     args = SimpleNamespace(episodes=1, seed=0, sensor_noise=False, randomize=False)
     page = tmp_path / "baselines.md"
@@ -397,7 +387,7 @@ def test_write_markdown_keeps_the_hand_written_text(tmp_path):
 @pytest.mark.slow  # four env episodes, ~5 s
 def test_evaluate_writes_to_runs_by_default(tmp_path, monkeypatch, capsys):
     """A plain run must not touch tracked files: it writes runs/baselines/ (git-ignored)."""
-    from baselines.evaluate import main
+    from studies.thesis_acceptance import main
 
     monkeypatch.chdir(tmp_path)
     assert main(["--quick", "--no-plots"]) == 0

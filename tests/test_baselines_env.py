@@ -1,7 +1,7 @@
 """Thesis baselines in the nonlinear env: SB3 compatibility, the servo limit, acceptance vs
 the thesis' simulated figures (sections 7.1.3, 7.2.5, 7.3.2, 7.3.3; +-30 %), full-trajectory
 runs and the section 8.2 noise/chatter finding. The figures are printed by
-``python -m baselines.evaluate``.
+``python -m studies.thesis_acceptance``.
 
 The causes of the figures that miss the +-30 % band are worked out in docs/baselines.md;
 those checks are xfail (not loosened) with the short reason below.
@@ -17,11 +17,12 @@ import numpy as np
 import pytest
 
 import baselines
-from baselines.controllers import CONTROLLER_DESIGNS, CascadeController
-from baselines.design import linear_quintic_errors
-from baselines.evaluate import ENV_IDS, THESIS, TOLERANCE, chatter
+from baselines.controllers import CascadeController
+from baselines.designs import CONTROLLER_DESIGNS
 from baselines.policy import observation_signals
-from svdp_gym.constants import CONTROL_PERIOD_S
+from studies.linear_closed_loop import linear_quintic_errors
+from studies.thesis_acceptance import THESIS, TOLERANCE, chatter
+from svdp_gym.constants import CONTROL_PERIOD_S, ENV_ID_OF
 from svdp_gym.protocol.rollout import evaluate
 from svdp_gym.plant.parameters import RPM_TO_RAD_S, SvdpParameters
 
@@ -31,7 +32,7 @@ FULL = ["blended", "conservative", "high_performance"]
 
 @lru_cache(maxsize=None)
 def _result(family: str, direction: str, trajectory: str):
-    return evaluate(baselines.make(family, direction), ENV_IDS[direction], {"trajectory": trajectory},
+    return evaluate(baselines.make(family, direction), ENV_ID_OF[direction], {"trajectory": trajectory},
                     record_first=False)
 
 
@@ -41,7 +42,7 @@ def _result(family: str, direction: str, trajectory: str):
 def test_evaluate_policy_of_sb3_runs_every_baseline(family, direction):
     sb3_eval = pytest.importorskip("stable_baselines3.common.evaluation")
     monitor = pytest.importorskip("stable_baselines3.common.monitor")
-    env = monitor.Monitor(gym.make(ENV_IDS[direction]))
+    env = monitor.Monitor(gym.make(ENV_ID_OF[direction]))
     env.reset(seed=0)
     policy = baselines.make(family, direction)
     rewards, lengths = sb3_eval.evaluate_policy(policy, env, n_eval_episodes=1, deterministic=True,
@@ -69,7 +70,7 @@ def test_episode_metrics_finite_and_no_termination(family, direction, trajectory
 
 @pytest.mark.parametrize("trajectory", ["quintic", "ramp"])
 def test_blended_runs_whole_full_trajectory(trajectory):
-    env = gym.make(ENV_IDS["full"], trajectory=trajectory)
+    env = gym.make(ENV_ID_OF["full"], trajectory=trajectory)
     n = len(env.unwrapped.trajectory)
     env.close()
     ep = _result("blended", "full", trajectory).episodes[0]
@@ -89,7 +90,7 @@ def test_user_set_servo_limit_reaches_the_plant_unscaled():
     2000 rpm, not 2000 x 2000/3000 rpm as a policy scaling by the nominal limit would send.
     """
     limit = 2000.0 * RPM_TO_RAD_S
-    env = gym.make(ENV_IDS["positive"], trajectory="ramp",
+    env = gym.make(ENV_ID_OF["positive"], trajectory="ramp",
                    params=replace(SvdpParameters(), servo_speed_limit_rad_s=limit))
     base = env.unwrapped
     received = []
@@ -127,10 +128,10 @@ def test_user_set_servo_limit_reaches_the_plant_unscaled():
 
 # ----------------------------------------------------------------------------- acceptance
 
-# Checks that miss +-30 % in this env, with the measured ratio (python -m baselines.evaluate)
+# Checks that miss +-30 % in this env, with the measured ratio (python -m studies.thesis_acceptance)
 # and the cause worked out in docs/baselines.md.
 _FAST_LOOPS = ("equals the thesis' own linear closed loop on eq. 5.26/5.27 (5.37 / 1.14 / 0.44 mm/s for "
-               "cons- / HP+ / HP-, python -m baselines.design); the thesis' nonlinear runs carry 1.5-2.9x that")
+               "cons- / HP+ / HP-, python -m studies.thesis_design); the thesis' nonlinear runs carry 1.5-2.9x that")
 _POSITION = ("position error above the thesis' while the velocity error is equal or below; the linear model "
              "gives the same position errors, no blend time fits the thesis' e_x/e_v ratio")
 _PRESSURE = ("p_p rises slowly over the stroke here, so the window rms includes the unpressurised start; "

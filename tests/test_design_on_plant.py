@@ -1,11 +1,12 @@
 """The chapter-7 design figures computed on the plant module's own linearisation
-(svdp_gym.plant.analysis, ``baselines.design.plant_linearisation``) instead of the thesis' printed
-transfer functions (eq. 5.26, 5.27). ``python -m baselines.design --plant`` prints them."""
+(svdp_gym.plant.analysis, ``studies.linear_plants.plant_linearisation``) instead of the thesis' printed
+transfer functions (eq. 5.26, 5.27). ``python -m studies.thesis_design --plant`` prints them."""
 import numpy as np
 import pytest
 
-from baselines.controllers import CONTROLLER_DESIGNS
-from baselines.design import design_figures, plant_linearisation
+from baselines.designs import CONTROLLER_DESIGNS
+from studies.linear_plants import plant_linearisation
+from studies.thesis_design import design_figures
 from tests.test_baselines import PUBLISHED, assert_matches_published
 
 pytestmark = pytest.mark.slow  # the two linearisations take 5-8 s
