@@ -26,71 +26,26 @@ solution for error control; one LU factorisation per step length.
 
 The kernels take the packed model (``pv``, ``tabs`` of :class:`svdp_gym.plant.model.PlantModel`) and
 a :class:`Workspace` (Jacobian, factorisation, step length, and the right-hand side at the
-last state); :mod:`svdp_gym.plant` wraps them.
+last state); :mod:`svdp_gym.plant` wraps them. This module holds the step control, the
+workspace and the ledger; one step is in :mod:`svdp_gym.plant.stepper`, the Jacobian and the LU
+in :mod:`svdp_gym.plant.jacobian`.
 """
 from __future__ import annotations
-
-import math
 
 import numpy as np
 from numba import njit
 
 from svdp_gym.constants import CONTROL_PERIOD_S
 from svdp_gym.plant.model import (
-    N_ALGEBRAIC, N_POWER, N_STATES, N_STORAGE, P_MDT, P_PATM, P_TPDV, P_WN, P_ZETA, STATE_SCALE, X_POS, X_PP,
-    X_PPP, X_PR, X_PRP, X_QP1, X_QP4, X_QR1, X_QR4, X_SPP, X_SPR, X_VEL, X_W, X_WD, power_into, rhs_into,
+    N_ALGEBRAIC, N_POWER, N_STATES, N_STORAGE, P_MDT, P_PATM, X_POS, X_PP, X_PRP, X_VEL, power_into, rhs_into,
     storage_into,
 )
-
-# --- the method ----------------------------------------------------------------------------------
-
-
-def _ros34pw2() -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """ROS34PW2 (Rang and Angermann, BIT 45, 2005, table 4.2) in the form that needs no
-    Jacobian-vector products: (I - gamma h J) U_i = gamma h f(x + sum_j a_ij U_j)
-    + gamma sum_j c_ij U_j, x_new = x + sum_i m_i U_i, error estimate sum_i e_i U_i.
-    Returns gamma, a, c, m, e and the stage times (fractions of h)."""
-    gamma = 4.3586652150845900e-01
-    alpha = np.zeros((4, 4))
-    alpha[1, 0] = 8.7173304301691801e-01
-    alpha[2, 0] = 8.4457060015369423e-01
-    alpha[2, 1] = -1.1299064236484185e-01
-    alpha[3, 2] = 1.0
-    big_gamma = np.diag(np.full(4, gamma))
-    big_gamma[1, 0] = -8.7173304301691801e-01
-    big_gamma[2, 0] = -9.0338057013044082e-01
-    big_gamma[2, 1] = 5.4180672388095326e-02
-    big_gamma[3, 0] = 2.4212380706095346e-01
-    big_gamma[3, 1] = -1.2232505839045147e+00
-    big_gamma[3, 2] = 5.4526025533510214e-01
-    b = np.array([2.4212380706095346e-01, -1.2232505839045147e+00, 1.5452602553351020e+00, gamma])
-    b_embedded = np.array([3.7810903145819369e-01, -9.6042292212423178e-02, 0.5, 2.1793326075422950e-01])
-    inverse = np.linalg.inv(big_gamma)
-    a = np.ascontiguousarray(alpha @ inverse)
-    c = np.ascontiguousarray(np.diag(np.full(4, 1.0 / gamma)) - inverse)
-    m = b @ inverse
-    e = m - b_embedded @ inverse
-    return gamma, a, c, m, e, alpha.sum(axis=1)
-
-
-_GAMMA, _A, _C, _M, _E, _NODES = _ros34pw2()
-N_STAGES = _M.shape[0]
-
-IMPLICIT_STATES = np.array([X_POS, X_VEL, X_PP, X_PR, X_PPP, X_PRP, X_QP1, X_QR1, X_QP4, X_QR4], dtype=np.int64)
-"""The states the W-method integrates; the rest (servo, spools) follow :func:`exact_states`."""
-N_IMPLICIT = IMPLICIT_STATES.shape[0]
-
-ABSOLUTE_TOLERANCE = np.array([3e-6, 3e-5, 7e2, 7e2, 7e2, 7e2, 1e-7, 1e-7, 1e-7, 1e-7])
-"""Local error bound per implicit state, in its unit (m, m/s, Pa, Pa, Pa, Pa, m^3/s x 4).
-
-7 mbar on every pressure, the pump-side volumes included: their pressure hangs on the balance
-of the pump flow and the spring check valve's lagged flow through a volume of 0.1 l, so a flow
-error of 1e-5 m^3/s moves it by about 2 bar per millisecond near 1 bar, and the chambers'
-pressure level integrates every flow error (its pole is at 0.03-0.2 rad/s, chapter 5). The
-lagged flows are held to 1e-7 m^3/s for that reason. With bounds three times as loose,
-bang-bang inputs of some seeds ended 0.2 bar off in p_r (docs/model.md, section 6.2)."""
-RELATIVE_TOLERANCE = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 3e-4, 3e-4, 3e-4, 3e-4])
-"""Relative part of the bound (of the larger of |x| before and after the step)."""
+from svdp_gym.plant.jacobian import (  # noqa: F401 (re-exported)
+    IMPLICIT_STATES, JACOBIAN_COLOURS, JACOBIAN_SPARSITY, N_IMPLICIT, jacobian_into,
+)
+from svdp_gym.plant.stepper import (  # noqa: F401 (re-exported)
+    ABSOLUTE_TOLERANCE, N_STAGES, RELATIVE_TOLERANCE, exact_states, factor_w, ros34pw2_step,
+)
 
 MAX_JACOBIAN_AGE = 2
 """Accepted steps one Jacobian serves (a W-method keeps its order with any Jacobian)."""
@@ -100,237 +55,6 @@ _SAFETY = 0.9
 _MAX_GROWTH = 3.0
 _MIN_SHRINK = 0.2
 
-
-def _sparsity() -> np.ndarray:
-    """Which implicit-state derivatives (rows) each implicit state (column) can change: the
-    couplings of the balance equations (2.1), (2.5)-(2.8), (2.10), (2.14) and the component laws."""
-    depends = {
-        X_POS: (X_VEL,),
-        X_VEL: (X_POS, X_VEL, X_PP, X_PR),
-        X_PP: (X_POS, X_VEL, X_PP, X_PPP, X_QP1),
-        X_PR: (X_POS, X_VEL, X_PR, X_PRP, X_QR1),
-        X_PPP: (X_PP, X_PPP, X_QP4),
-        X_PRP: (X_PR, X_PRP, X_QR4),
-        X_QP1: (X_PP, X_QP1),
-        X_QR1: (X_PR, X_QR1),
-        X_QP4: (X_PPP, X_QP4),
-        X_QR4: (X_PRP, X_QR4),
-    }
-    position = {int(state): k for k, state in enumerate(IMPLICIT_STATES)}
-    pattern = np.zeros((N_IMPLICIT, N_IMPLICIT), dtype=np.bool_)
-    for row, columns in depends.items():
-        pattern[position[row], [position[c] for c in columns]] = True
-    return pattern
-
-
-def _colour(pattern: np.ndarray) -> np.ndarray:
-    """Greedy column colouring (Curtis-Powell-Reid): columns of one colour share no row, so one
-    perturbed right-hand side gives all their Jacobian columns at once."""
-    colours = -np.ones(pattern.shape[1], dtype=np.int64)
-    for j in range(pattern.shape[1]):
-        used = {colours[k] for k in range(j) if np.any(pattern[:, j] & pattern[:, k])}
-        colours[j] = next(c for c in range(pattern.shape[1]) if c not in used)
-    return colours
-
-
-JACOBIAN_SPARSITY = _sparsity()
-"""Structural non-zeros of d f / d x over :data:`IMPLICIT_STATES` (rows, columns in that order)."""
-JACOBIAN_COLOURS = _colour(JACOBIAN_SPARSITY)
-"""5 colours for 10 states: 5 right-hand-side evaluations per Jacobian."""
-N_COLOURS = int(JACOBIAN_COLOURS.max()) + 1
-
-
-# --- closed-form servo and spools ----------------------------------------------------------------
-
-@njit(cache=True)
-def exact_states(x0, u, pv, tau, out):
-    """Servo speed, acceleration and both spools ``tau`` seconds after ``x0`` for constant ``u``
-    (into the same entries of ``out``): eq. (2.15) and the spool lags solved in closed form."""
-    wn = pv[P_WN]
-    s = -pv[P_ZETA] * wn  # the eigenvalues are s +- q
-    q_squared = s * s - wn * wn
-    e0 = x0[X_W] - u[0]
-    de0 = x0[X_WD]
-    arg_squared = q_squared * tau * tau
-    if abs(arg_squared) < 1e-8:  # near critical damping: the series of cosh and sinh / q
-        cosine = 1.0 + 0.5 * arg_squared
-        sine = tau * (1.0 + arg_squared / 6.0)
-        decay = math.exp(s * tau)
-        cosine *= decay
-        sine *= decay
-    elif q_squared < 0.0:
-        q = math.sqrt(-q_squared)
-        decay = math.exp(s * tau)
-        cosine = decay * math.cos(q * tau)
-        sine = decay * math.sin(q * tau) / q
-    else:  # overdamped; e^(s tau) cosh(q tau) without overflow
-        q = math.sqrt(q_squared)
-        fast = math.exp((s - q) * tau)
-        slow = math.exp((s + q) * tau)
-        cosine = 0.5 * (slow + fast)
-        sine = 0.5 * (slow - fast) / q
-    # expm(A tau) with A = [[0, 1], [-wn^2, 2 s]] is cosine I + sine (A - s I)
-    out[X_W] = u[0] + cosine * e0 + sine * (de0 - s * e0)
-    out[X_WD] = cosine * de0 + sine * (-wn * wn * e0 + s * de0)
-    lag = math.exp(-tau / pv[P_TPDV])
-    out[X_SPP] = u[1] + (x0[X_SPP] - u[1]) * lag
-    out[X_SPR] = u[2] + (x0[X_SPR] - u[2]) * lag
-
-
-# --- Jacobian and linear algebra -----------------------------------------------------------------
-
-@njit(cache=True)
-def jacobian_into(x, u, pv, tabs, f0, alg, xt, fj, jac):
-    """Forward-difference Jacobian over :data:`IMPLICIT_STATES` at ``x`` (``f0 = f(x)``) by
-    coloured columns. ``alg``, ``xt`` and ``fj`` are scratch."""
-    for r in range(N_IMPLICIT):
-        for col in range(N_IMPLICIT):
-            jac[r, col] = 0.0
-    for colour in range(N_COLOURS):
-        for i in range(N_STATES):
-            xt[i] = x[i]
-        for col in range(N_IMPLICIT):
-            if JACOBIAN_COLOURS[col] == colour:
-                state = IMPLICIT_STATES[col]
-                xt[state] += 1e-7 * max(abs(x[state]), STATE_SCALE[state])
-        rhs_into(xt, u, pv, tabs, alg, fj)
-        for col in range(N_IMPLICIT):
-            if JACOBIAN_COLOURS[col] == colour:
-                state = IMPLICIT_STATES[col]
-                step = xt[state] - x[state]
-                for r in range(N_IMPLICIT):
-                    if JACOBIAN_SPARSITY[r, col]:
-                        row = IMPLICIT_STATES[r]
-                        jac[r, col] = (fj[row] - f0[row]) / step
-
-
-@njit(cache=True)
-def _lu_solve_inplace(lu, piv, b):
-    n = b.shape[0]
-    for i in range(n):
-        k = piv[i]
-        tmp = b[i]
-        b[i] = b[k]
-        b[k] = tmp
-    for i in range(n):
-        s = b[i]
-        for j in range(i):
-            s -= lu[i, j] * b[j]
-        b[i] = s
-    for i in range(n - 1, -1, -1):
-        s = b[i]
-        for j in range(i + 1, n):
-            s -= lu[i, j] * b[j]
-        b[i] = s / lu[i, i]
-
-
-@njit(cache=True)
-def _lu_factor_inplace(a, piv):
-    n = a.shape[0]
-    for k in range(n):
-        p = k
-        big = abs(a[k, k])
-        for i in range(k + 1, n):
-            if abs(a[i, k]) > big:
-                big = abs(a[i, k])
-                p = i
-        piv[k] = p
-        if p != k:
-            for j in range(n):
-                tmp = a[k, j]
-                a[k, j] = a[p, j]
-                a[p, j] = tmp
-        pivot = a[k, k]
-        if pivot == 0.0:
-            return False
-        for i in range(k + 1, n):
-            a[i, k] /= pivot
-            f = a[i, k]
-            if f != 0.0:
-                for j in range(k + 1, n):
-                    a[i, j] -= f * a[k, j]
-    return True
-
-
-@njit(cache=True)
-def _factor_w(jac, h, lu, piv):
-    """W = I - gamma h J, LU-factorised into ``lu``. False if singular.
-
-    A positive diagonal entry of J is the d(beta)/dp term of a chamber being compressed at low
-    pressure (appendix C.1's K_beta, growth rates of ~1e3-1e4 1/s below 1 bar). With
-    gamma h J_ii > 1 it would flip the sign of the step and create spurious fixed points; the
-    method is a W-method (order 3 for any W), so that entry is left explicit."""
-    for i in range(N_IMPLICIT):
-        for j in range(N_IMPLICIT):
-            value = jac[i, j]
-            if i == j and value > 0.0:
-                value = 0.0
-            lu[i, j] = -_GAMMA * h * value
-        lu[i, i] += 1.0
-    return _lu_factor_inplace(lu, piv)
-
-
-# --- one step ------------------------------------------------------------------------------------
-
-@njit(cache=True)
-def _step(x, u, pv, tabs, h, lu, piv, f0, power0, alg, stages, power_stages, xt, fj, power, x_new, step_energy):
-    """One ROS34PW2 step of length ``h`` from ``x`` into ``x_new`` (``f0 = f(x)``,
-    ``power0`` the power flows at ``x``); ``step_energy`` receives the integrated power flows.
-    Returns the error estimate relative to the tolerance (accept if <= 1), or -1.0 if the step
-    is not finite."""
-    for i in range(N_STAGES):
-        if i == 0:
-            for k in range(N_STATES):
-                fj[k] = f0[k]
-            for q in range(N_POWER):
-                power[q] = power0[q]
-        else:
-            for k in range(N_STATES):
-                xt[k] = x[k]
-            for j in range(i):
-                weight = _A[i, j]
-                if weight != 0.0:
-                    for r in range(N_IMPLICIT):
-                        xt[IMPLICIT_STATES[r]] += weight * stages[j, r]
-            exact_states(x, u, pv, _NODES[i] * h, xt)
-            rhs_into(xt, u, pv, tabs, alg, fj)
-            power_into(xt, alg, pv, power)
-        for r in range(N_IMPLICIT):
-            value = _GAMMA * h * fj[IMPLICIT_STATES[r]]
-            for j in range(i):
-                value += _GAMMA * _C[i, j] * stages[j, r]
-            stages[i, r] = value
-        _lu_solve_inplace(lu, piv, stages[i])
-        for q in range(N_POWER):
-            value = _GAMMA * h * power[q]
-            for j in range(i):
-                value += _GAMMA * _C[i, j] * power_stages[j, q]
-            power_stages[i, q] = value
-    for k in range(N_STATES):
-        x_new[k] = x[k]
-    exact_states(x, u, pv, h, x_new)
-    error = 0.0
-    for r in range(N_IMPLICIT):
-        state = IMPLICIT_STATES[r]
-        value = x[state]
-        estimate = 0.0
-        for i in range(N_STAGES):
-            value += _M[i] * stages[i, r]
-            estimate += _E[i] * stages[i, r]
-        if not math.isfinite(value):
-            return -1.0
-        x_new[state] = value
-        bound = ABSOLUTE_TOLERANCE[r] + RELATIVE_TOLERANCE[r] * max(abs(x[state]), abs(value))
-        error = max(error, abs(estimate) / bound)
-    for q in range(N_POWER):
-        value = 0.0
-        for i in range(N_STAGES):
-            value += _M[i] * power_stages[i, q]
-        step_energy[q] = value
-    return error
-
-
-# --- the workspace -------------------------------------------------------------------------------
 
 class Workspace:
     """What the integrator keeps between control periods: the Jacobian and the factorised W,
@@ -459,11 +183,11 @@ def advance(x, u, pv, tabs, duration, substeps, energy, work):
             factored_h = -1.0
             counters[2] += 1
         if h != factored_h:
-            if not _factor_w(jac, h, lu, piv):
+            if not factor_w(jac, h, lu, piv):
                 return False
             factored_h = h
             counters[3] += 1
-        error = _step(x, u, pv, tabs, h, lu, piv, f0, power0, alg, stages, power_stages, xt, fj, power,
+        error = ros34pw2_step(x, u, pv, tabs, h, lu, piv, f0, power0, alg, stages, power_stages, xt, fj, power,
                       x_new, step_energy)
         if error >= 0.0:
             for k in range(X_PP, X_PRP + 1):
