@@ -7,8 +7,8 @@ preset with one choice undone at a time. Then, on seed 0 and the three quintic t
 lab figures, the preset with one model parameter changed (candidate causes of the gap, not
 a fit). It prints the markdown tables of docs/lab.md.
 
-    python benchmarks/lab_conditions.py                 # 10 seeds, ablations on 3 (about 12 minutes)
-    python benchmarks/lab_conditions.py --seeds 2 --ablation-seeds 1 --no-sensitivity
+    python -m studies.lab_conditions               # 10 seeds, ablations on 3 (about 12 minutes)
+    python -m studies.lab_conditions --seeds 2 --ablation-seeds 1 --no-sensitivity
 """
 from __future__ import annotations
 
@@ -120,7 +120,7 @@ def _spread(values: np.ndarray, digits: int = 1) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m studies.lab_conditions", description=__doc__.split("\n\n")[0])
     parser.add_argument("--seeds", type=int, default=10, help="seeds of the noisy conditions (default 10)")
     parser.add_argument("--ablation-seeds", type=int, default=3, help="seeds of the ablations (default 3)")
     parser.add_argument("--no-sensitivity", action="store_true", help="skip the model-parameter table")

@@ -10,8 +10,8 @@ leakage with the pressure gradient when motoring), each at 1 against the thesis 
 4. The conservative and high-performance baselines on the quintic and ramp trajectory of each
    direction, and the energy eq. (2.1) as printed adds over each run (integral of 1/2 M_eq' v^3).
 
-    python benchmarks/model_options.py                    # everything (about 1.5 minutes)
-    python benchmarks/model_options.py --skip-baselines
+    python -m studies.model_options                  # everything (about 1.5 minutes)
+    python -m studies.model_options --skip-baselines
 """
 from __future__ import annotations
 
@@ -145,7 +145,7 @@ def baseline_runs() -> None:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m studies.model_options", description=__doc__.splitlines()[0])
     parser.add_argument("--skip-baselines", action="store_true", help="leave out the baseline runs (part 4)")
     args = parser.parse_args()
     steady_states()

@@ -5,8 +5,8 @@
 2. Table 5.1 steady states next to the thesis.
 3. The linear models of chapter 5 (G_s+, G_s-) next to eq. (5.26) and (5.27).
 
-    python benchmarks/plant_fidelity.py            # everything (about 2 minutes)
-    python benchmarks/plant_fidelity.py --skip-reference
+    python -m studies.plant_fidelity          # everything (about 2 minutes)
+    python -m studies.plant_fidelity --skip-reference
 """
 from __future__ import annotations
 
@@ -99,7 +99,7 @@ def linear_models(model: pl.PlantModel) -> None:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m studies.plant_fidelity", description=__doc__.splitlines()[0])
     parser.add_argument("--substeps", type=int, default=pl.DEFAULT_SUBSTEPS)
     parser.add_argument("--skip-reference", action="store_true", help="skip the Radau comparison (~80 s)")
     args = parser.parse_args()
