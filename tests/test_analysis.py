@@ -1,7 +1,7 @@
 """Steady states (table 5.1, chapter 3) and linear models (eq. 5.26, 5.27) from the plant's
 right-hand side; every steady state is checked to be an equilibrium.
 
-Measured figures are the ones ``python benchmarks/plant_fidelity.py`` prints; each bound states
+Measured figures are the ones ``python -m studies.plant_fidelity`` prints; each bound states
 its margin over them.
 """
 import dataclasses

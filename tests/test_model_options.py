@@ -3,7 +3,7 @@ energy-consistent piston equation) and ``SvdpParameters.motoring_leakage`` (pump
 the pressure gradient when a pump is driven by it). Both default to 0, the thesis' eq. (2.1)
 and (2.16); docs/model.md ("Model options") has what they change.
 
-Measured figures are the ones ``python benchmarks/model_options.py`` prints.
+Measured figures are the ones ``python -m studies.model_options`` prints.
 """
 import dataclasses
 import math

@@ -1,7 +1,7 @@
 """The nonlinear plant (svdp_gym.plant): accuracy, physics and robustness of the 1 kHz integrator.
 
 Figures quoted in the comments were measured with the tables and parameters of this commit
-(the step-test figures are the ones ``python benchmarks/plant_fidelity.py`` prints); each bound
+(the step-test figures are the ones ``python -m studies.plant_fidelity`` prints); each bound
 is a thesis figure or the measured value with its margin stated.
 """
 from __future__ import annotations

@@ -3,7 +3,7 @@
 A *policy* is any object with the stable-baselines3 ``predict`` signature
 ``predict(obs, state=None, episode_start=None, deterministic=True) -> (action, state)``:
 SB3 models and the thesis baselines (``baselines.make``) both qualify. Nothing here imports
-torch, so the module is shared by ``baselines.evaluate`` and the RL training scripts.
+torch, so the module is shared by ``studies.thesis_acceptance`` and the RL training scripts.
 
 >>> import baselines
 >>> from svdp_gym.protocol.rollout import evaluate
