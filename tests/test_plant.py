@@ -480,6 +480,84 @@ def test_parameters_and_plant_reject_other_bad_values():
         pl.simulate(pl.rest_state(0.3), np.zeros((10, 3)), substeps=0)
 
 
+@pytest.mark.parametrize("which", range(3))
+@pytest.mark.parametrize("bad", ["0.5", None, [0.5], True])
+def test_step_names_a_non_number_input(which, bad):
+    plant = pl.SvdpPlant()
+    plant.reset(position_m=0.4)
+    plant.step(500.0 * RPM, 0.2, 0.1)
+    state, time_s, energy = plant.state.copy(), plant.time_s, plant.energy_j.copy()
+    u = [100.0, 0.3, 0.2]
+    u[which] = bad
+    with pytest.raises(TypeError, match=f"{INPUT_NAMES[which]} must be a real number"):
+        plant.step(*u)
+    assert np.array_equal(plant.state, state)
+    assert plant.time_s == time_s and np.array_equal(plant.energy_j, energy)
+    assert plant.step(np.float32(100.0), np.array(0.3), 0)[0]  # numpy scalars and ints still pass
+
+
+@pytest.mark.parametrize("x, u, message", [
+    (np.zeros(2), np.zeros(3), r"x must have shape \(14,\), got \(2,\)"),
+    (np.zeros(14), np.zeros(1), r"u must have shape \(3,\), got \(1,\)"),
+    (np.zeros((14, 1)), np.zeros(3), r"x must have shape \(14,\)"),
+    (np.zeros(14), np.zeros(4), r"u must have shape \(3,\)"),
+])
+def test_rhs_and_algebraic_check_shapes(x, u, message):
+    for function in (pl.algebraic, lambda x, u: pl.rhs(0.0, x, u)):
+        with pytest.raises(ValueError, match=message):
+            function(x, u)
+    with pytest.raises(TypeError, match="x must be an array"):
+        pl.rhs(0.0, "state", np.zeros(3))
+    with pytest.raises(TypeError, match="u must be an array"):
+        pl.rhs(0.0, np.zeros(14), ["a", "b", "c"])
+
+
+def test_rhs_of_a_valid_call_is_reproducible():
+    # with u of shape (1,) numba used to read past the array: calls differed from one to the next
+    x, u = pl.rest_state(0.3), [200.0, 0.3, 0.0]
+    assert np.array_equal(pl.rhs(0.0, x, u), pl.rhs(0.0, x, np.array(u)))
+
+
+@pytest.mark.parametrize("change, message", [
+    ({pl.X_POS: math.inf}, "x0 must be finite, got non-finite piston_position_m"),
+    ({pl.X_PP: math.nan}, "x0 must be finite, got non-finite p_piston_pa"),
+    ({pl.X_POS: 2.0}, r"x0\[0\] \(piston_position_m\) must be within \[-0.001, 0.864\] m"),
+    ({pl.X_POS: -0.01}, r"x0\[0\] \(piston_position_m\) must be within"),
+])
+def test_simulate_checks_x0(change, message):
+    x0 = pl.rest_state(0.3)
+    for index, value in change.items():
+        x0[index] = value
+    before = x0.copy()
+    with pytest.raises(ValueError, match=message):
+        pl.simulate(x0, np.zeros((5, 3)))
+    assert np.array_equal(x0, before, equal_nan=True)
+    with pytest.raises(TypeError, match="x0 must be an array"):
+        pl.simulate("x0", np.zeros((5, 3)))
+    plant = pl.SvdpPlant()
+    plant.reset(position_m=0.3)
+    state = plant.state.copy()
+    with pytest.raises(ValueError, match=message.replace("x0", "state")):
+        plant.reset(state=x0)
+    assert np.array_equal(plant.state, state)
+
+
+def test_simulate_accepts_a_state_at_an_end_stop():
+    x0 = pl.rest_state(0.0)
+    x0[pl.X_POS] = -1e-4  # 0.1 mm into the bottom stop, as the plant leaves it after an impact
+    assert np.all(np.isfinite(pl.simulate(x0, np.zeros((5, 3)))))
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_simulate_rejects_non_finite_inputs(bad):
+    inputs = np.zeros((10, 3))
+    inputs[7, 1] = bad
+    with pytest.raises(ValueError, match=r"inputs must be finite, row 7"):
+        pl.simulate(pl.rest_state(0.3), inputs)
+    with pytest.raises(TypeError, match="inputs must be an array"):
+        pl.simulate(pl.rest_state(0.3), [["a", "b", "c"]])
+
+
 # --- 9. the right-hand side: pure, solve_ivp-compatible, Jacobians ----------------------------
 
 def random_valid_state(rng):

@@ -42,11 +42,56 @@ __all__ = [
     'STATE_SCALE', 'STORAGE_NAMES', 'X_POS', 'X_PP', 'X_PPP', 'X_PR', 'X_PRP', 'X_QP1', 'X_QP4', 'X_QR1',
     'X_QR4', 'X_SPP', 'X_SPR', 'X_VEL', 'X_W', 'X_WD', 'PlantModel', 'algebraic_into', 'as_model',
     'chamber_volumes', 'compile_model', 'derivative_into', 'power_into', 'rhs_into', 'storage_into',
-    'DEFAULT_SUBSTEPS', 'simulate', 'rhs', 'algebraic', 'rest_state', 'StepClipping', 'SvdpPlant'
+    'DEFAULT_SUBSTEPS', 'END_STOP_MARGIN_M', 'simulate', 'rhs', 'algebraic', 'rest_state', 'StepClipping', 'SvdpPlant'
 ]
 
 DEFAULT_SUBSTEPS = 1
 """Default ``substeps``: steps of at most one control period, shortened by the error control."""
+
+
+END_STOP_MARGIN_M = 1e-3
+"""How far past either end of the stroke a given state's piston may start: the end stops let
+it in by about 0.1 mm at the relief-limited thrust (:func:`components.end_stop_force`), so a
+state recorded at a stop is accepted, a piston metres outside the stroke is not."""
+
+
+def _as_vector(value, name: str, size: int) -> np.ndarray:
+    """``value`` as a float64 array of shape (size,), or TypeError / ValueError naming ``name``."""
+    if isinstance(value, (str, bytes)):
+        raise TypeError(f"{name} must be an array of {size} real numbers, got {type(value).__name__}")
+    try:
+        array = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError) as error:
+        raise TypeError(f"{name} must be an array of {size} real numbers, got {type(value).__name__}") from error
+    if array.shape != (size,):
+        raise ValueError(f"{name} must have shape ({size},), got {array.shape}")
+    return array
+
+
+def _checked_state(state, name: str, model: PlantModel) -> np.ndarray:
+    """A copy of ``state`` if it is a finite (14,) vector with the piston inside the stroke."""
+    x = _as_vector(state, name, N_STATES)
+    if not np.all(np.isfinite(x)):
+        bad = [STATE_NAMES[i] for i in np.flatnonzero(~np.isfinite(x))]
+        raise ValueError(f"{name} must be finite, got non-finite {', '.join(bad)}")
+    low, high = -END_STOP_MARGIN_M, model.params.stroke_m + END_STOP_MARGIN_M
+    if not low <= x[X_POS] <= high:
+        raise ValueError(f"{name}[{X_POS}] ({STATE_NAMES[X_POS]}) must be within [{low:g}, {high:g}] m "
+                         f"(the stroke and {1e3 * END_STOP_MARGIN_M:g} mm into an end stop), got {x[X_POS]:g}")
+    return x
+
+
+def _real(value, name: str) -> float:
+    """``value`` as a finite float, or TypeError / ValueError naming ``name``."""
+    if isinstance(value, (str, bytes, bool, np.bool_)):
+        raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
+    try:
+        number = float(value)
+    except (TypeError, ValueError) as error:
+        raise TypeError(f"{name} must be a real number, got {type(value).__name__}") from error
+    if not math.isfinite(number):
+        raise ValueError(f"{name} must be finite, got {value}")
+    return number
 
 
 def _check_substeps(substeps: int) -> int:
@@ -61,15 +106,23 @@ def simulate(x0: np.ndarray, inputs: np.ndarray, model: PlantModel | SvdpParamet
     steps of at most 1 ms / ``substeps``.
 
     Returns the states after each period, shape (N, 14); rows after a non-finite state are NaN.
-    Inputs are used as given (no clipping). The same steps as :class:`SvdpPlant` from a reset.
+    Inputs are used as given (no clipping), but must be finite; ``x0`` must be finite with the
+    piston inside the stroke. The same steps as :class:`SvdpPlant` from a reset.
     """
     m = as_model(model)
-    x = np.array(x0, dtype=np.float64)
-    if x.shape != (N_STATES,):
-        raise ValueError(f"x0 must have shape ({N_STATES},), got {x.shape}")
-    u = np.ascontiguousarray(inputs, dtype=np.float64)
+    x = _checked_state(x0, "x0", m)
+    if isinstance(inputs, (str, bytes)):
+        raise TypeError(f"inputs must be an array of shape (N, {N_INPUTS}), got {type(inputs).__name__}")
+    try:
+        u = np.ascontiguousarray(inputs, dtype=np.float64)
+    except (TypeError, ValueError) as error:
+        raise TypeError(f"inputs must be an array of shape (N, {N_INPUTS}) of real numbers") from error
     if u.ndim != 2 or u.shape[1] != N_INPUTS:
         raise ValueError(f"inputs must have shape (N, {N_INPUTS}), got {u.shape}")
+    finite = np.isfinite(u).all(axis=1)
+    if not finite.all():
+        row = int(np.argmin(finite))
+        raise ValueError(f"inputs must be finite, row {row} is {u[row].tolist()}")
     record = np.full((u.shape[0], N_STATES), np.nan)
     run_open_loop(x, u, m.vector, m.arrays, _check_substeps(substeps), np.zeros(N_ENERGY), Workspace().arrays,
                   record)
@@ -77,11 +130,13 @@ def simulate(x0: np.ndarray, inputs: np.ndarray, model: PlantModel | SvdpParamet
 
 
 def rhs(t: float, x: np.ndarray, u: np.ndarray, model: PlantModel | SvdpParameters | None = None) -> np.ndarray:
-    """dx/dt of the full nonlinear model (t is unused: the plant is time invariant)."""
+    """dx/dt of the full nonlinear model (t is unused: the plant is time invariant).
+
+    ``x`` of shape (14,) and ``u`` of shape (3,), else TypeError / ValueError naming them."""
     m = as_model(model)
     dx = np.empty(N_STATES)
-    rhs_into(np.asarray(x, dtype=np.float64), np.asarray(u, dtype=np.float64), m.vector, m.arrays,
-             np.empty(N_ALGEBRAIC), dx)
+    rhs_into(_as_vector(x, "x", N_STATES), _as_vector(u, "u", N_INPUTS), m.vector, m.arrays, np.empty(N_ALGEBRAIC),
+             dx)
     return dx
 
 
@@ -89,7 +144,7 @@ def algebraic(x: np.ndarray, u: np.ndarray, model: PlantModel | SvdpParameters |
     """Named flows, bulk moduli and forces at state ``x`` (SI units)."""
     m = as_model(model)
     alg = np.empty(N_ALGEBRAIC)
-    algebraic_into(np.asarray(x, dtype=np.float64), np.asarray(u, dtype=np.float64), m.vector, m.arrays, alg)
+    algebraic_into(_as_vector(x, "x", N_STATES), _as_vector(u, "u", N_INPUTS), m.vector, m.arrays, alg)
     return dict(zip(ALGEBRAIC_NAMES, alg.tolist()))
 
 
@@ -161,13 +216,11 @@ class SvdpPlant:
         self.workspace.reset()
 
     def reset(self, state: np.ndarray | None = None, position_m: float = 0.1) -> np.ndarray:
-        """Restart from ``state`` (copied) or from rest at ``position_m``."""
+        """Restart from ``state`` (copied; finite, the piston inside the stroke) or from rest at ``position_m``."""
         if state is None:
             new_state = rest_state(position_m, self.model)
         else:
-            new_state = np.array(state, dtype=np.float64)
-            if new_state.shape != (N_STATES,) or not np.all(np.isfinite(new_state)):
-                raise ValueError(f"state must be a finite array of shape ({N_STATES},)")
+            new_state = _checked_state(state, "state", self.model)
         self.state = new_state
         self.time_s = 0.0
         self._u[:] = 0.0
@@ -179,10 +232,9 @@ class SvdpPlant:
              spool_rod: float = 0.0) -> tuple[bool, StepClipping]:
         """Advance 1 ms. Returns (state finite, clipping). The state is updated in place."""
         limit = self.model.params.servo_speed_limit_rad_s
-        for name, value in (("servo_speed_ref_rad_s", servo_speed_ref_rad_s), ("spool_piston", spool_piston),
-                            ("spool_rod", spool_rod)):
-            if not math.isfinite(value):
-                raise ValueError(f"{name} must be finite, got {value}")
+        servo_speed_ref_rad_s = _real(servo_speed_ref_rad_s, "servo_speed_ref_rad_s")
+        spool_piston = _real(spool_piston, "spool_piston")
+        spool_rod = _real(spool_rod, "spool_rod")
         servo = min(max(servo_speed_ref_rad_s, -limit), limit)
         spool_p = min(max(spool_piston, 0.0), 1.0)
         spool_r = min(max(spool_rod, 0.0), 1.0)
