@@ -105,8 +105,8 @@ def test_kwargs_are_forwarded():
         gym.make(POSITIVE, start="650mm")
     with pytest.raises(ValueError):
         gym.make(POSITIVE, action_repeat=0)
-    with pytest.raises(ValueError):
-        env_module.SvdpEnv(render_mode="human")  # (gym.make would wrap it in HumanRendering)
+    with pytest.raises(ValueError, match=r"render_mode must be None or one of \['rgb_array', 'human'\]"):
+        env_module.SvdpEnv(render_mode="ansi")
     with pytest.raises(TypeError):
         gym.make(POSITIVE, sensor_noise="yes")
 

@@ -97,11 +97,12 @@ def test_table_coverage_refuses_values_beyond_the_grids(name, value, grid_end):
     assert name in str(info.value) and grid_end in str(info.value)
 
 
-@pytest.mark.xfail(strict=True, reason="needs model.compile_model to call parameters.check_table_coverage")
-@pytest.mark.parametrize(("name", "value", "grid_end"), TABLE_CASES[:1] + TABLE_CASES[2:3])
+@pytest.mark.parametrize(("name", "value", "grid_end"), TABLE_CASES + [
+    pytest.param("servo_speed_limit_rad_s", 500.0, "314.159", id="servo_500rad_s")])
 def test_env_refuses_parameters_beyond_the_grids(name, value, grid_end):
-    with pytest.raises(ValueError, match=name):
+    with pytest.raises(ValueError, match=name) as info:
         gym.make(POSITIVE, params={name: value})
+    assert grid_end in str(info.value)
 
 
 def test_table_coverage_takes_the_nominal_and_float32_grid_ends():
