@@ -13,6 +13,8 @@ takes the env's own row.
 """
 from __future__ import annotations
 
+from typing import Any
+
 import numba
 import numpy as np
 from gymnasium.utils import seeding
@@ -79,13 +81,14 @@ class Batch:
 
     def __init__(self, num_envs: int, direction: str, trajectory: Trajectory, random_reference: bool,
                  base_params: SvdpParameters, randomization: RandomizationRanges | None, sensor_config: SensorConfig,
-                 reward_config: RewardConfig, action_repeat: int, substeps: int) -> None:
+                 reward_config: RewardConfig, action_repeat: int, substeps: int, conditions: Any = None) -> None:
         n = num_envs
         self.num_envs = n
         self.sign = DIRECTION_SIGNS[direction]
         self.random_reference = random_reference
         self.base_params = base_params
         self.randomization = randomization
+        self.conditions = conditions  # a preset (LabConditions) whose choices go on top of every draw
         self.action_repeat = action_repeat
         self.substeps = substeps
         self.sensor = PositionSensor(sensor_config)
@@ -180,6 +183,8 @@ class Batch:
         params = self.base_params
         if self.randomization is not None:
             params = randomize_params(params, generator, self.randomization)
+            if self.conditions is not None:
+                params = self.conditions.params(params)
         self.params[i] = params
         model = compile_model(params)
         self.pv[i] = model.vector

@@ -37,6 +37,9 @@ _STEP_COLUMNS = (kn.O_COST, kn.O_COST_MAX, kn.O_TRACKING, kn.O_POSITION, kn.O_EN
                  kn.O_POWER)
 PER_ENV_ATTRIBUTES = ("params", "trajectory", "servo_speed_limit_rad_s", "np_random", "np_random_seed")
 """Attributes of ``SvdpEnv`` that differ between the envs of a batch (``get_attr`` gives one per env)."""
+KWARGS = ("num_envs", "direction", "trajectory", "start", "sensor_noise", "randomize", "action_repeat", "params",
+          "reward", "substeps", "render_mode", "conditions", "num_threads", "autoreset_mode")
+"""The keyword arguments of :class:`SvdpVectorEnv`: ``SvdpEnv``'s, ``num_envs``, ``num_threads``, ``autoreset_mode``."""
 SHARED_ATTRIBUTES = ("direction", "action_repeat", "base_params", "reward_config", "sensor_config", "randomization",
                      "random_reference", "action_space", "observation_space")
 """Attributes of ``SvdpEnv`` that every env of a batch shares."""
@@ -63,7 +66,9 @@ class SvdpVectorEnv(VectorEnv):
                  start: str | None = None, sensor_noise: Any = None, randomize: Any = False, action_repeat: int = 1,
                  params: Any = None, reward: Any = None, substeps: int = DEFAULT_SUBSTEPS,
                  render_mode: str | None = None, conditions: str | None = None, num_threads: int | None = 1,
-                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP) -> None:
+                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP, **unknown: Any) -> None:
+        if unknown:  # ValueError, as SvdpEnv's (gymnasium.make rewrites a TypeError)
+            raise ValueError(f"unknown keyword argument(s) {sorted(unknown)}; SvdpVectorEnv takes {list(KWARGS)}")
         n = _check_int("num_envs", num_envs, 1, 1_000_000)
         max_threads = numba.config.NUMBA_NUM_THREADS
         self.num_threads = max_threads if num_threads is None else _check_int("num_threads", num_threads, 1,
@@ -82,7 +87,8 @@ class SvdpVectorEnv(VectorEnv):
         self._template = template
         self.batch = Batch(n, template.direction, template.trajectory, template.random_reference,
                            template.base_params, template.randomization, template.sensor_config,
-                           template.reward_config, template.action_repeat, template.plant.substeps)
+                           template.reward_config, template.action_repeat, template.plant.substeps,
+                           getattr(template, "conditions", None))
         self.num_envs = n
         self.render_mode = None
         self.metadata = {**type(self).metadata, "autoreset_mode": self.autoreset_mode,
