@@ -109,13 +109,13 @@ def direction_steady_state(params: SvdpParameters, position_m: float, servo_spee
                                 weighted_ratio=float(weighted))
 
 
-def write_tables(rows: list[dict], columns: list[tuple[str, str]], out_dir: Path, stem: str,
+def write_tables(rows: list[dict], column_groups: list[list[tuple[str, str]]], out_dir: Path, stem: str,
                  floatfmt: dict[str, str], preamble: str = "") -> str:
-    """Write ``rows`` as ``stem``.md (``preamble`` then the table), .csv and .json (every key of
-    every row) under ``out_dir``; returns the Markdown table."""
+    """Write ``rows`` as ``stem``.md (``preamble``, then one Markdown table per column group),
+    .csv and .json (every key of every row) under ``out_dir``; returns the Markdown tables."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    table = format_table(rows, columns, floatfmt)
+    table = "\n\n".join(format_table(rows, columns, floatfmt) for columns in column_groups)
     (out_dir / f"{stem}.md").write_text((preamble + "\n\n" if preamble else "") + table + "\n")
     keys: list[str] = []
     for row in rows:
