@@ -226,3 +226,31 @@ def test_record_video_writes_a_real_time_video(tmp_path):
         assert tuple(clip.size) == (FRAME_SHAPE[1], FRAME_SHAPE[0])
         # One frame per 50 ms step played at 20 fps: measured 5.75 s of video for 5.734 s of plant time.
         assert clip.duration == pytest.approx(plant_time_s, abs=0.1)
+
+
+def test_human_mode_shows_frames_in_a_matplotlib_window_without_pygame():
+    import matplotlib
+    import matplotlib.pyplot as plt
+    from svdp_gym.task.window import HUMAN_FRAME_PERIODS
+    matplotlib.use("Agg")  # headless: the window is drawn, not shown
+    env = gym.make("svdp_gym/SvDP-Positive-v0", render_mode="human")
+    assert not any(type(w).__name__ == "HumanRendering" for w in _wrappers(env))  # natively supported
+    env.reset(seed=0)
+    window = env.unwrapped._human_window
+    figure = window._figure
+    assert plt.fignum_exists(figure.number)
+    shown = []
+    original = window.show
+    window.show = lambda frame: (shown.append(frame.shape), original(frame))
+    for _ in range(2 * HUMAN_FRAME_PERIODS):
+        env.step(np.zeros(2, dtype=np.float32))
+    assert shown == [FRAME_SHAPE] * 2  # one frame every HUMAN_FRAME_PERIODS periods
+    assert env.render() is None and len(shown) == 3  # render() shows the frame now
+    env.close()
+    assert not plt.fignum_exists(figure.number)
+
+
+def _wrappers(env):
+    while isinstance(env, gym.Wrapper):
+        yield env
+        env = env.env

@@ -429,3 +429,77 @@ def test_refused_call_leaves_the_env_as_it_was(live_env, call, value, exc):
 def test_step_refuses_string_and_complex_arrays(live_env, action):
     with pytest.raises(ValueError, match="action"):
         copy.deepcopy(live_env).step(action)
+
+
+# ----------------------------------------------------------------------------- messages (issue 20, section 4)
+
+
+def test_unknown_trajectory_name_lists_every_accepted_value():
+    with pytest.raises(ValueError) as info:
+        gym.make(POSITIVE, trajectory="sine")
+    message = str(info.value)
+    assert message.startswith("trajectory must be one of")
+    assert all(repr(name) in message for name in ("quintic", "ramp", "random")) and "'sine'" in message
+
+
+def test_unknown_kwarg_names_the_accepted_ones_not_the_internal_direction():
+    from svdp_gym.env import KWARGS, SvdpEnv
+    import inspect
+    with pytest.raises(ValueError) as info:
+        gym.make(POSITIVE, noise=True)
+    message = str(info.value)
+    assert "['noise']" in message and all(name in message for name in KWARGS) and "direction" not in message
+    signature = [p for p in inspect.signature(SvdpEnv.__init__).parameters if p not in ("self", "unknown")]
+    assert tuple(signature) == ("direction", *KWARGS)
+
+
+@pytest.mark.parametrize(("name", "value"), [("sensor_noise", "yes"), ("randomize", "yes"), ("sensor_noise", 1.0)])
+def test_bool_or_config_kwargs_say_true_and_false_are_accepted(name, value):
+    with pytest.raises(TypeError, match=f"{name} must be True, False"):
+        gym.make(POSITIVE, **{name: value})
+
+
+def test_dict_trajectory_with_a_wrong_length_names_the_argument():
+    t = np.linspace(0.0, 2.0, 201)
+    x = 0.3 + 0.1 * t
+    for spec in ({"time_s": t, "position_m": x, "velocity_m_s": np.zeros(5)},
+                 {"dt_s": 0.01, "position_m": x, "velocity_m_s": np.zeros(5)}):
+        with pytest.raises(ValueError, match=r"^trajectory: velocity_m_s has 5 samples, time_s has 201"):
+            gym.make("svdp_gym/SvDP-Full-v0", trajectory=spec)
+    with pytest.raises(ValueError, match=r"^trajectory: acceleration_m_s2 has 3 samples"):
+        gym.make("svdp_gym/SvDP-Full-v0", trajectory={"time_s": t, "position_m": x, "acceleration_m_s2": [0.0] * 3})
+    with pytest.raises(TypeError, match=r"^trajectory: spec must be"):
+        gym.make("svdp_gym/SvDP-Full-v0", trajectory=5)
+
+
+# ----------------------------------------------------------------------------- lab conditions compose (section 6)
+
+
+def test_lab_conditions_keep_the_loaded_servo_under_params_and_randomisation():
+    from svdp_gym.task.conditions import LAB
+    loaded = (2.0 * math.pi * LAB.servo_natural_frequency_hz, LAB.servo_damping)
+    env = gym.make(NEGATIVE, conditions="lab", params={"coulomb_friction_n": 400.0}).unwrapped
+    assert env.base_params.coulomb_friction_n == 400.0
+    assert (env.base_params.servo_natural_frequency_rad_s, env.base_params.servo_damping) == loaded
+    env = gym.make(NEGATIVE, conditions="lab", randomize=True).unwrapped
+    drawn = []
+    for seed in range(3):
+        env.reset(seed=seed)
+        assert (env.params.servo_natural_frequency_rad_s, env.params.servo_damping) == loaded
+        drawn.append(env.params.equivalent_mass_scale)
+    assert len(set(drawn)) == 3  # the other fields are still drawn
+    plain = gym.make(NEGATIVE, randomize=True).unwrapped
+    plain.reset(seed=0)
+    assert plain.params.servo_damping != LAB.servo_damping
+
+
+def test_refused_construction_changes_no_shared_state():
+    before = (dataclasses.asdict(NOMINAL), load_tables().position_grid_m.copy())
+    for kwargs in (dict(params={"stroke_m": 0.9}), dict(noise=True), dict(trajectory="sine"),
+                   dict(conditions="lab", params={"servo_speed_limit_rad_s": 500.0})):
+        with pytest.raises(ValueError):
+            gym.make(POSITIVE, **kwargs)
+    assert dataclasses.asdict(NOMINAL) == before[0]
+    np.testing.assert_array_equal(load_tables().position_grid_m, before[1])
+    env = gym.make(POSITIVE).unwrapped  # and the next env is the nominal one
+    assert env.base_params == NOMINAL

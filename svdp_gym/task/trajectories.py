@@ -30,17 +30,26 @@ direction's metrics are computed, "the direction's part of the trajectory" of se
 until the return stroke starts (the stroke plus the dwell at the far end, so the settling
 after the stroke counts); for a negative one the same with the negative stroke; for a
 "full" (both directions, direction 0) or user trajectory the whole trajectory.
+
+The :class:`Trajectory` type is :mod:`svdp_gym.task.trajectory`'s, the user trajectories
+(:func:`from_arrays`, :func:`from_callable`, dicts) :mod:`svdp_gym.task.user_trajectories`';
+both are importable from here. :func:`make_trajectory` turns any ``trajectory=`` value into one.
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from typing import Any, Callable, Mapping
+from typing import Any, Mapping
 
 import numpy as np
 
 from svdp_gym.constants import CONTROL_PERIOD_S, END_STOP_TOLERANCE_M
 from svdp_gym.plant.parameters import NOMINAL
+from svdp_gym.task.trajectory import Trajectory, _check_direction, _check_positive_float
+from svdp_gym.task.user_trajectories import _from_mapping, from_arrays, from_callable
+
+__all__ = ["CRUISE_SPEED_M_S", "LOW_M", "HIGH_M", "BLEND_TIME_S", "INITIAL_DWELL_S", "MIDDLE_DWELL_S", "FINAL_DWELL_S",
+           "KINDS", "STARTS", "Trajectory", "quintic", "ramp", "full", "from_arrays", "from_callable",
+           "check_end_stop_margin", "make_trajectory"]
 
 CRUISE_SPEED_M_S = 0.1875
 """2500 rpm * 28 cm^3/rev / 6.2e-3 m^2 at 100 % efficiency (chapter 4)."""
@@ -55,137 +64,7 @@ KINDS = ("quintic", "ramp")
 STARTS = ("100mm", "650mm")
 
 
-@dataclass(frozen=True)
-class Trajectory:
-    """A reference sampled every ``dt_s`` from t = 0; arrays are read-only float64."""
-
-    time_s: np.ndarray
-    position_m: np.ndarray
-    velocity_m_s: np.ndarray
-    acceleration_m_s2: np.ndarray
-    evaluation_window: tuple[int, int]
-    direction: int
-    name: str
-    dt_s: float = CONTROL_PERIOD_S
-    description: Mapping[str, float | int | str] = field(default_factory=dict, compare=False)
-    """Plain values that say how the reference was built (family, start_m, speed_m_s, ...), for
-    logs and the env's reset info; kept as a copy, ignored by ``==``."""
-    _final: tuple[float, float, float] = field(init=False, repr=False, compare=False)
-
-    def __post_init__(self) -> None:
-        _check_positive_float("dt_s", self.dt_s)
-        arrays = {}
-        for key in ("time_s", "position_m", "velocity_m_s", "acceleration_m_s2"):
-            arr = np.array(getattr(self, key), dtype=np.float64)  # copy: the caller keeps theirs
-            if arr.ndim != 1:
-                raise ValueError(f"{key} must be 1-D, got shape {arr.shape}")
-            if arr.size < 2:
-                raise ValueError(f"{key} must have at least 2 samples, got {arr.size}")
-            if not np.all(np.isfinite(arr)):
-                raise ValueError(f"{key} must be finite")
-            arr.flags.writeable = False
-            arrays[key] = arr
-        n = arrays["time_s"].size
-        for key, arr in arrays.items():
-            if arr.size != n:
-                raise ValueError(f"{key} has {arr.size} samples, time_s has {n}: lengths must match")
-        t = arrays["time_s"]
-        if abs(t[0]) > 1e-9 or np.max(np.abs(np.diff(t) - self.dt_s)) > 1e-6 * self.dt_s + 1e-12:
-            raise ValueError(f"time_s must start at 0 and be spaced by dt_s = {self.dt_s} s")
-        pos = arrays["position_m"]
-        if pos.min() < 0.0 or pos.max() > NOMINAL.stroke_m:
-            raise ValueError(
-                f"position_m must lie in [0, {NOMINAL.stroke_m}] m (the stroke L_c), got [{pos.min():.4f}, {pos.max():.4f}]"
-            )
-        if isinstance(self.direction, bool) or not isinstance(self.direction, (int, np.integer)):
-            raise TypeError(f"direction must be an int in (-1, 0, 1), got {self.direction!r}")
-        if int(self.direction) not in (-1, 0, 1):
-            raise ValueError(f"direction must be -1, 0 or +1, got {self.direction}")
-        window = tuple(self.evaluation_window)
-        if len(window) != 2 or not all(isinstance(i, (int, np.integer)) for i in window):
-            raise TypeError(f"evaluation_window must be a tuple of two ints, got {self.evaluation_window!r}")
-        start, stop = int(window[0]), int(window[1])
-        if not 0 <= start < stop <= n:
-            raise ValueError(f"evaluation_window must satisfy 0 <= start < stop <= {n}, got {window}")
-        if not isinstance(self.name, str):
-            raise TypeError(f"name must be a str, got {type(self.name).__name__}")
-        object.__setattr__(self, "description", _plain_description(self.description))
-        for key, arr in arrays.items():
-            object.__setattr__(self, key, arr)
-        object.__setattr__(self, "direction", int(self.direction))
-        object.__setattr__(self, "evaluation_window", (start, stop))
-        object.__setattr__(self, "dt_s", float(self.dt_s))
-        object.__setattr__(self, "_final", (float(pos[-1]), 0.0, 0.0))
-
-    def __len__(self) -> int:
-        return int(self.time_s.size)
-
-    @property
-    def duration_s(self) -> float:
-        """Time of the last sample."""
-        return float(self.time_s[-1])
-
-    def sample(self, k: int) -> tuple[float, float, float]:
-        """(position, velocity, acceleration) at step k; after the end hold the final position at rest."""
-        if k < 0:
-            raise ValueError(f"k must be >= 0, got {k}")
-        if k >= self.time_s.size:
-            return self._final
-        return (float(self.position_m[k]), float(self.velocity_m_s[k]), float(self.acceleration_m_s2[k]))
-
-    def __eq__(self, other: object) -> bool:
-        if not isinstance(other, Trajectory):
-            return NotImplemented
-        return (
-            self.name == other.name
-            and self.direction == other.direction
-            and self.evaluation_window == other.evaluation_window
-            and self.dt_s == other.dt_s
-            and all(
-                np.array_equal(getattr(self, k), getattr(other, k))
-                for k in ("time_s", "position_m", "velocity_m_s", "acceleration_m_s2")
-            )
-        )
-
-
-# ----------------------------------------------------------------------------- helpers
-
-
-def _plain_description(description: Any) -> dict[str, float | int | str]:
-    """A copy of ``description`` with str keys and finite float / int / str values only."""
-    if not isinstance(description, Mapping):
-        raise TypeError(f"description must be a mapping of str to float, int or str, got {type(description).__name__}")
-    out: dict[str, float | int | str] = {}
-    for key, value in description.items():
-        if not isinstance(key, str):
-            raise TypeError(f"description keys must be str, got {key!r}")
-        if isinstance(value, str):
-            out[key] = value
-        elif isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_)):
-            out[key] = int(value)
-        elif isinstance(value, (float, np.floating)) and math.isfinite(value):
-            out[key] = float(value)
-        else:
-            raise TypeError(f"description[{key!r}] must be a finite float, an int or a str, got {value!r}")
-    return out
-
-
-def _check_positive_float(name: str, value: Any, allow_zero: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
-    value = float(value)
-    if not math.isfinite(value) or value < 0.0 or (value == 0.0 and not allow_zero):
-        bound = ">= 0" if allow_zero else "> 0"
-        raise ValueError(f"{name} must be finite and {bound}, got {value}")
-    return value
-
-
-def _check_direction(direction: Any, accepted: tuple[int, ...] = (1, -1)) -> int:
-    if isinstance(direction, bool) or not isinstance(direction, (int, np.integer)):
-        raise TypeError(f"direction must be an int in {accepted}, got {direction!r}")
-    if int(direction) not in accepted:
-        raise ValueError(f"direction must be one of {accepted}, got {direction}")
-    return int(direction)
+# ----------------------------------------------------------------------------- thesis trajectories
 
 
 def _first_sign(direction: int, start: str | None) -> int:
@@ -366,127 +245,6 @@ def full(kind: str = "quintic", start: str = "100mm", **kwargs: Any) -> Trajecto
     if kind == "ramp":
         params["blend_time_s"] = 0.0
     return _build(kind, 1 if start == "100mm" else -1, 0, **params)
-
-
-# ----------------------------------------------------------------------------- user trajectories
-
-
-def from_arrays(
-    time_s: Any,
-    position_m: Any,
-    velocity_m_s: Any = None,
-    acceleration_m_s2: Any = None,
-    dt_s: float = CONTROL_PERIOD_S,
-    *,
-    direction: int = 0,
-    name: str = "custom",
-) -> Trajectory:
-    """Resample a user trajectory (any strictly increasing times) onto the dt_s grid.
-
-    Times are shifted to start at 0; the grid ends at the last whole step inside the data.
-    Missing velocity / acceleration come from np.gradient on the user's own samples (second
-    order, non-uniform spacing allowed) and are then interpolated linearly like the position.
-    The evaluation window is the whole trajectory.
-    """
-    dt_s = _check_positive_float("dt_s", dt_s)
-    t = _as_1d("time_s", time_s)
-    x = _as_1d("position_m", position_m)
-    if x.size != t.size:
-        raise ValueError(f"position_m has {x.size} samples, time_s has {t.size}: lengths must match")
-    if np.any(np.diff(t) <= 0.0):
-        raise ValueError("time_s must be strictly increasing")
-    v = np.gradient(x, t) if velocity_m_s is None else _as_1d("velocity_m_s", velocity_m_s)
-    a = np.gradient(v, t) if acceleration_m_s2 is None else _as_1d("acceleration_m_s2", acceleration_m_s2)
-    for key, arr in (("velocity_m_s", v), ("acceleration_m_s2", a)):
-        if arr.size != t.size:
-            raise ValueError(f"{key} has {arr.size} samples, time_s has {t.size}: lengths must match")
-    t = t - t[0]
-    n = int(math.floor(t[-1] / dt_s + 1e-9)) + 1
-    if n < 2:
-        raise ValueError(f"time_s must span at least one step dt_s = {dt_s} s, spans {t[-1]} s")
-    grid = np.arange(n) * dt_s
-    return Trajectory(
-        grid, np.interp(grid, t, x), np.interp(grid, t, v), np.interp(grid, t, a),
-        (0, n), _check_direction(direction, (-1, 0, 1)), name, dt_s,
-    )
-
-
-def from_callable(
-    fn: Callable[[float], tuple[float, float, float]],
-    duration_s: float,
-    dt_s: float = CONTROL_PERIOD_S,
-    *,
-    direction: int = 0,
-    name: str = "callable",
-) -> Trajectory:
-    """Sample fn(t) -> (position, velocity, acceleration) at t = 0, dt_s, ... <= duration_s."""
-    if not callable(fn):
-        raise TypeError(f"fn must be callable, got {type(fn).__name__}")
-    duration_s = _check_positive_float("duration_s", duration_s)
-    dt_s = _check_positive_float("dt_s", dt_s)
-    n = int(math.floor(duration_s / dt_s + 1e-9)) + 1
-    if n < 2:
-        raise ValueError(f"duration_s must be >= dt_s = {dt_s} s, got {duration_s}")
-    grid = np.arange(n) * dt_s
-    values = np.empty((n, 3))
-    for k, tk in enumerate(grid):
-        values[k] = _callable_sample(fn(float(tk)), float(tk))
-    return Trajectory(
-        grid, values[:, 0], values[:, 1], values[:, 2], (0, n),
-        _check_direction(direction, (-1, 0, 1)), name, dt_s,
-    )
-
-
-def _callable_sample(out: Any, t: float) -> tuple[float, float, float]:
-    """fn(t)'s value as three floats, or a TypeError that says what fn must return."""
-    expected = "fn(t) must return a sequence (position_m, velocity_m_s, acceleration_m_s2) of 3 real numbers"
-    if isinstance(out, (str, bytes, Mapping)) or not isinstance(out, (tuple, list, np.ndarray)):
-        raise TypeError(f"{expected}, got {type(out).__name__} {out!r} at t = {t} s")
-    if (isinstance(out, np.ndarray) and out.ndim != 1) or len(out) != 3:
-        raise TypeError(f"{expected}, got {np.shape(out)} values at t = {t} s")
-    if any(isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)) for v in out):
-        raise TypeError(f"{expected}, got {out!r} at t = {t} s")
-    return (float(out[0]), float(out[1]), float(out[2]))
-
-
-def _as_1d(name: str, value: Any) -> np.ndarray:
-    try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise TypeError(f"{name} must be a 1-D array of real numbers") from exc
-    if arr.ndim != 1 or arr.size < 2:
-        raise ValueError(f"{name} must be 1-D with at least 2 samples, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite")
-    return arr
-
-
-_ARRAY_KEYS = ("time_s", "position_m", "velocity_m_s", "acceleration_m_s2", "dt_s")
-
-
-def _from_mapping(spec: Mapping[str, Any], direction: int) -> Trajectory:
-    """A dict spec resampled onto the control period: its ``dt_s`` is the spacing of the user's
-    own samples (time_s = k dt_s when time_s is left out), never the env's period."""
-    unknown = set(spec) - set(_ARRAY_KEYS)
-    if unknown or "position_m" not in spec or not ({"time_s", "dt_s"} & set(spec)):
-        raise ValueError(
-            f"a dict spec needs position_m and time_s or dt_s (the spacing of its samples), optional keys "
-            f"velocity_m_s, acceleration_m_s2; got {sorted(map(str, spec))}"
-        )
-    arrays = {key: spec[key] for key in _ARRAY_KEYS[:4] if key in spec}
-    if "dt_s" in spec:
-        spacing = _check_positive_float("dt_s", spec["dt_s"])
-        if "time_s" in spec:
-            t = _as_1d("time_s", spec["time_s"])
-            if np.max(np.abs(np.diff(t) - spacing)) > 1e-6 * spacing:
-                raise ValueError(
-                    f"dt_s = {spacing} s is the spacing of the dict's samples, but time_s is not spaced by it: "
-                    "give time_s or dt_s, or both in agreement"
-                )
-        else:
-            n = _as_1d("position_m", spec["position_m"]).size
-            arrays["time_s"] = np.arange(n) * spacing
-    return from_arrays(**arrays, dt_s=CONTROL_PERIOD_S, direction=direction)
 
 
 def check_end_stop_margin(traj: Trajectory, stroke_m: float = NOMINAL.stroke_m) -> None:
