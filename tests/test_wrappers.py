@@ -146,3 +146,35 @@ def test_sb3_sac_trains_on_the_wrapped_env_and_logs_the_episode_cost():
     assert len(model.ep_info_buffer) == 1
     assert model.ep_info_buffer[0][EPISODE_COST_KEY] == pytest.approx(first_episode.mean(), rel=1e-12)
     assert lagrangian.multiplier == pytest.approx(max(0.0, lr * (first_episode.mean() - limit)), rel=1e-12)
+
+
+class _CostEnv(gym.Env):
+    """Two-step episodes whose every step costs ``cost``."""
+
+    observation_space = gym.spaces.Box(-1.0, 1.0, (1,))
+    action_space = gym.spaces.Box(-1.0, 1.0, (1,))
+
+    def __init__(self, cost: float) -> None:
+        self.cost = cost
+        self._t = 0
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self._t = 0
+        return np.zeros(1, dtype=np.float32), {}
+
+    def step(self, action):
+        self._t += 1
+        return np.zeros(1, dtype=np.float32), 0.0, False, self._t >= 2, {"cost": self.cost}
+
+
+def test_cost_free_episodes_lower_the_multiplier_by_lr_times_the_limit_as_documented():
+    env = LagrangianReward(_CostEnv(0.0), cost_limit=0.05, multiplier_lr=0.1, initial_multiplier=1.0)
+    values = []
+    for _ in range(3):
+        env.reset()
+        env.step(np.zeros(1))
+        env.step(np.zeros(1))
+        values.append(env.multiplier)
+    assert values == pytest.approx([1.0 - 0.005, 1.0 - 0.010, 1.0 - 0.015], abs=1e-12)
+    assert "multiplier_lr * cost_limit" in LagrangianReward.__doc__

@@ -38,7 +38,12 @@ class LagrangianReward(gym.Wrapper):
         lambda <- max(0, lambda + multiplier_lr * (mean cost per step of the episode - cost_limit))
 
     so lambda rises while the limit is violated on average and falls back to 0 once it holds
-    with margin. With the SvDP envs ``info["cost"]`` is the excess of the lowest chamber
+    with margin. This is the usual dual (sub)gradient step, and it is slow on the way down: once
+    an episode has no cost at all, lambda falls by only ``multiplier_lr * cost_limit`` per
+    episode (0.1 x 0.05 bar = 0.005 with the defaults and a 0.05 bar limit), so a multiplier
+    that rose to 1 takes 200 cost-free episodes to return to 0. Raise ``multiplier_lr`` (it
+    scales the rise as much) or ``cost_limit`` for a faster decay, or start a new run from a
+    smaller ``initial_multiplier``. With the SvDP envs ``info["cost"]`` is the excess of the lowest chamber
     pressure over the limit in bar (mean over the periods of one agent step), so
     ``cost_limit`` is the tolerated mean excess in bar: ``cost_limit = 0`` never lets lambda
     fall once it has risen, a small positive limit (e.g. 0.05 bar) lets it decay.
