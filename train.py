@@ -23,15 +23,16 @@ baseline's), ``evaluation.json``, ``comparison.md`` and ``comparison_<direction>
 User errors (unknown id / algo / baseline, bad kwarg, missing file) print one line to stderr
 and exit with code 2.
 
-Everything lives in the ``agents`` package: ``agents.cli`` (this command line),
-``agents.training`` (configuration, env factory, model, periodic evaluation, run folder),
-``agents.evaluation`` (``--evaluate``) and ``agents.compare`` (``--compare``); see docs/agents.md.
+This file is a thin entry point: the command line is ``svdp_app.cli`` (it parses once and calls
+``agents.training.run_job``, ``svdp_app.variant_episodes`` for ``--evaluate``,
+``svdp_app.suite_run`` for ``--benchmark``, ``svdp_app.compare`` for ``--compare`` and
+``svdp_app.distributed`` for ``--seeds`` / ``--ray`` / ``--sweep``); see docs/agents.md.
 """
 from __future__ import annotations
 
 import sys
 
-from agents.cli import main
+from svdp_app.cli import main
 
 __all__ = ["main"]
 

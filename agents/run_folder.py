@@ -10,7 +10,6 @@ import shlex
 from pathlib import Path
 from typing import Any, Sequence
 
-import stable_baselines3
 import yaml
 
 from svdp_gym.protocol.rollout import EvaluationResult, evaluate
@@ -22,6 +21,8 @@ from .store import load_agent, plain, write_json
 
 def agent_metadata(config: RunConfig, label: str) -> dict[str, Any]:
     """``model.json``: what :func:`agents.load_agent` rebuilds the policy from, and the provenance."""
+    import stable_baselines3
+
     return {
         "label": label,
         "algo": config.algo,

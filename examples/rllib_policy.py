@@ -154,7 +154,7 @@ def train_and_benchmark(name: str, build_config: Callable[[argparse.Namespace, s
     import ray
     import yaml
 
-    from agents import distributed as dist
+    from svdp_app import distributed as dist
     from svdp_gym import protocol as bm
 
     p = parser(description)

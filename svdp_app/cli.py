@@ -1,7 +1,10 @@
 """The command line of ``train.py``: train (default), ``--evaluate``, ``--benchmark`` or ``--compare``.
 
-User errors (unknown id / algo / baseline, bad kwarg, missing file) are :class:`ConfigError`;
-:func:`main` prints them as one line on stderr and returns exit code 2.
+The one place that parses: :func:`main` reads the options once and calls typed functions
+(:func:`agents.training.run_job`, :func:`svdp_app.suite_run.run_policies`, ...); nothing below
+it receives an argparse namespace or an argv. User errors (unknown id / algo / baseline, bad
+kwarg, missing file) are :class:`ConfigError`; :func:`main` prints them as one line on stderr
+and returns exit code 2.
 """
 from __future__ import annotations
 
@@ -11,8 +14,9 @@ from pathlib import Path
 
 from svdp_gym.task.trajectories import KINDS
 
-from .config import ALGOS, DEFAULT_ALGO, DEFAULT_ENV, ENV_ID_OF, ConfigError, direction_of, parse_kwargs
-from .evaluation import evaluate_spec
+from agents.config import ALGOS, DEFAULT_ALGO, DEFAULT_ENV, ENV_ID_OF, ConfigError, direction_of, parse_kwargs
+
+from .variant_episodes import evaluate_spec
 
 PROG = "train.py"
 DESCRIPTION = "Train an RL agent on an SvDP variant and report it with the thesis baselines on the test suite."
@@ -68,7 +72,7 @@ def parser(prog: str = PROG) -> argparse.ArgumentParser:
     p.add_argument("--no-compare", action="store_true", help="after training, skip the test-suite report")
     p.add_argument("--no-progress-bar", action="store_true")
     p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
-    ray = p.add_argument_group("training on Ray (agents.distributed, docs/distributed.md; needs the 'distributed' extra)")
+    ray = p.add_argument_group("training on Ray (svdp_app.distributed, docs/distributed.md; needs the 'distributed' extra)")
     ray.add_argument("--seeds", default=None, metavar="K,K,...|N",
                      help="train one run per seed as Ray Tune trials; with --benchmark / --compare: N episodes "
                           "per stochastic case (default 10)")
@@ -101,7 +105,23 @@ def _episodes_per_case(args: argparse.Namespace) -> int | None:
     return n
 
 
-def run_evaluate(args: argparse.Namespace) -> int:
+def _run_config(args: argparse.Namespace, seed: int):
+    """The resolved configuration of a training run (one seed), from every training option.
+
+    The single run and the distributed run both take their configuration from here, so that
+    no option (``--hyperparams`` included) applies to one and not the other."""
+    env_id = args.env or DEFAULT_ENV
+    direction_of(env_id)
+    # torch and stable-baselines3 load here, so that --help, --evaluate BASELINE and bad ids stay quick
+    from agents.run_config import resolve_config
+
+    return resolve_config(args.algo, env_id, parse_kwargs(args.env_kwargs), seed=seed, residual=args.residual,
+                          residual_scale=args.residual_scale, n_timesteps=args.timesteps, n_envs=args.n_envs,
+                          eval_freq=args.eval_freq, checkpoint_freq=args.checkpoint_freq,
+                          hyperparams=parse_kwargs(args.hyperparams, "hyperparameter"))
+
+
+def _evaluate(args: argparse.Namespace) -> int:
     """``--evaluate PATH|BASELINE``: seeded episodes on a variant, mean and spread of the metrics."""
     evaluation = evaluate_spec(args.evaluate, args.env, parse_kwargs(args.env_kwargs), args.episodes,
                                args.eval_seed, record=bool(args.out))
@@ -111,28 +131,17 @@ def run_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
-def run_benchmark(args: argparse.Namespace) -> int:
-    """``--benchmark POLICY ...``: :func:`agents.benchmark.main` with the suite options."""
-    from . import benchmark
+def _benchmark(args: argparse.Namespace) -> int:
+    """``--benchmark POLICY ...``: :func:`svdp_app.suite_run.run_policies` on the named suite."""
+    from .suite_run import check_specs, default_out_dir, run_policies
 
-    argv = ["--benchmark", *args.benchmark, "--suite", args.suite]
-    n = _episodes_per_case(args)
-    if n is not None:
-        argv += ["--seeds", str(n)]
-    if args.suite_cases:
-        argv += ["--cases", *args.suite_cases]
-    if args.out:
-        argv += ["--out", args.out]
-    if args.workers is not None:
-        argv += ["--workers", str(args.workers)]
-    if args.no_progress_bar:
-        argv.append("--no-progress")
-    if args.ray:
-        argv += ["--ray", args.ray]
-    return benchmark.main(argv, prog=f"{PROG}")
+    run_policies(check_specs(args.benchmark), Path(args.out) if args.out else default_out_dir(args.suite),
+                 args.suite, _episodes_per_case(args), args.suite_cases, args.workers,
+                 progress=not args.no_progress_bar, ray_address=args.ray)
+    return 0
 
 
-def run_compare(args: argparse.Namespace) -> int:
+def _compare(args: argparse.Namespace) -> int:
     """``--compare``: the suite report of the baselines, shipped agents and ``--agent`` paths."""
     from .compare import check_rows, compare, default_out_dir, plot_thesis_traces
 
@@ -150,17 +159,11 @@ def run_compare(args: argparse.Namespace) -> int:
     return 0
 
 
-def run_training(args: argparse.Namespace) -> int:
-    """The default: train on ``--env``, evaluate, report on the test subset (``agents.training.run_job``)."""
-    env_id = args.env or DEFAULT_ENV
-    direction_of(env_id)
-    # torch and stable-baselines3 load here, so that --help, --evaluate BASELINE and bad ids stay quick
-    from .training import resolve_config, run_job
+def _train(args: argparse.Namespace) -> int:
+    """The default: train on ``--env``, evaluate, report on the test subset (:func:`agents.training.run_job`)."""
+    config = _run_config(args, args.seed)
+    from agents.training import run_job
 
-    config = resolve_config(args.algo, env_id, parse_kwargs(args.env_kwargs), seed=args.seed,
-                            residual=args.residual, residual_scale=args.residual_scale, n_timesteps=args.timesteps,
-                            n_envs=args.n_envs, eval_freq=args.eval_freq, checkpoint_freq=args.checkpoint_freq,
-                            hyperparams=parse_kwargs(args.hyperparams, "hyperparameter"))
     run_job(config, Path(args.out) if args.out else None, episodes=args.episodes, eval_seed=args.eval_seed,
             compare_after=not args.no_compare, progress_bar=not args.no_progress_bar, threads=args.threads,
             tensorboard=args.tensorboard, test_seeds=args.suite_episodes, test_cases=args.suite_cases,
@@ -168,12 +171,29 @@ def run_training(args: argparse.Namespace) -> int:
     return 0
 
 
+def _train_on_ray(args: argparse.Namespace) -> int:
+    """``--seeds / --ray / --sweep``: :func:`svdp_app.distributed.run_distributed`; 1 if a trial failed."""
+    from . import distributed  # Ray itself loads inside its functions only
+
+    distributed.require_tune()
+    seeds = distributed.parse_seeds(args.seeds) if args.seeds else [args.seed]
+    options = distributed.Options(
+        seeds=tuple(seeds), address=args.ray or distributed.LOCAL, sweep=Path(args.sweep) if args.sweep else None,
+        cpus_per_trial=args.cpus_per_trial, ray_cpus=args.ray_cpus, suite_episodes=args.suite_episodes,
+        suite_cases=tuple(args.suite_cases or ()), max_failures=args.max_failures)
+    summary = distributed.run_distributed(_run_config(args, seeds[0]), options, Path(args.out) if args.out else None,
+                                          episodes=args.episodes, eval_seed=args.eval_seed)
+    return 1 if summary["failed"] else 0
+
+
 def main(argv: list[str] | None = None, prog: str = PROG) -> int:
-    """Parse ``argv`` (default ``sys.argv[1:]``) and run; 0 on success, 2 on a user error."""
+    """Parse ``argv`` (default ``sys.argv[1:]``) once and run; 0 on success, 2 on a user error."""
     args = parser(prog).parse_args(argv)
     try:
         if args.episodes < 1:
             raise ConfigError("--episodes must be >= 1")
+        if args.workers is not None and args.workers < 1:
+            raise ConfigError(f"--workers must be >= 1, got {args.workers}")
         modes = [name for name, on in (("--evaluate", args.evaluate is not None), ("--benchmark", args.benchmark),
                                        ("--compare", args.compare)) if on]
         if len(modes) > 1:
@@ -183,16 +203,14 @@ def main(argv: list[str] | None = None, prog: str = PROG) -> int:
             raise ConfigError(f"--seeds K,K,..., --sweep and --ray go with training (--ray also with --benchmark), "
                               f"not with {modes[0]}")
         if args.evaluate is not None:
-            return run_evaluate(args)
+            return _evaluate(args)
         if args.benchmark:
-            return run_benchmark(args)
+            return _benchmark(args)
         if args.compare:
-            return run_compare(args)
+            return _compare(args)
         if args.seeds or args.sweep or args.ray:
-            from .distributed import run  # Ray loads here only
-
-            return run(args)
-        return run_training(args)
+            return _train_on_ray(args)
+        return _train(args)
     except ConfigError as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2

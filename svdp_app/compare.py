@@ -1,6 +1,6 @@
 """``train.py --compare``: the test-suite report of the thesis baselines and the shipped agents.
 
-The report is :func:`agents.benchmark.run` on the suite (default: the test suite, all cases,
+The report is :func:`svdp_app.suite_run.run_policies` on the suite (default: the test suite, all cases,
 10 seeds per stochastic case) with the baselines, the shipped agents (``agents/trained/``)
 and any ``--agent`` paths: ``benchmark.json``, ``benchmark.md`` and ``benchmark.png``.
 With ``--plot-dir`` it also draws the first episode of every policy on the nominal thesis
@@ -16,8 +16,11 @@ from typing import Any, Sequence
 from svdp_gym.protocol.rollout import evaluate, plot_traces
 from svdp_gym.task.trajectories import KINDS
 
-from .config import ENV_ID_OF, ConfigError
-from .store import read_metadata, shipped_agents
+from agents.config import ENV_ID_OF, ConfigError
+from agents.resolver import resolve_policy
+from agents.store import read_metadata, shipped_agents
+
+from .suite_run import check_specs, run_policies
 
 BASELINES = ("conservative", "high_performance", "blended")
 
@@ -57,13 +60,8 @@ def compare(out: Path, *, suite: str = "test", seeds: int | None = None, directi
             case_globs: Sequence[str] | None = None, extra_agents: Sequence[str | Path] = (),
             use_shipped: bool = True, workers: int | None = None, progress: bool = True) -> dict:
     """The suite report of the baselines and agents (cases of ``directions`` and ``case_globs``)."""
-    from .benchmark import check_specs, run
-
-    try:
-        specs = check_specs(comparison_specs(extra_agents, use_shipped))
-        return run(specs, Path(out), suite, seeds, case_globs, workers, progress, directions=directions)
-    except ValueError as exc:
-        raise ConfigError(str(exc)) from None
+    specs = check_specs(comparison_specs(extra_agents, use_shipped))
+    return run_policies(specs, Path(out), suite, seeds, case_globs, workers, progress, directions=directions)
 
 
 def plot_thesis_traces(plot_dir: Path, prefix: str = "comparison", directions: Sequence[str] | None = None,
@@ -71,8 +69,6 @@ def plot_thesis_traces(plot_dir: Path, prefix: str = "comparison", directions: S
                        use_shipped: bool = True, seed: int = 0) -> list[Path]:
     """``<prefix>_<direction>_<trajectory>.png``: the first episode of every baseline and agent of the
     direction on the nominal thesis trajectory (one episode: the nominal env is deterministic)."""
-    from .benchmark import resolve_policy
-
     specs = comparison_specs(extra_agents, use_shipped)
     paths = []
     t0 = time.time()

@@ -1,7 +1,7 @@
 """Ship an agent: the validation-selected seed of a multi-seed run, with its test-suite report.
 
     python train.py --env svdp_gym/SvDP-Negative-v0 --seeds 0,1,2 --ray local --out runs/neg
-    python -m agents.ship runs/neg
+    python -m svdp_app.ship runs/neg
 
 Reads ``OUT/summary.json`` (``train.py --seeds ... --ray``), picks the seed with the lowest
 validation-suite aggregate (the test figures of the seeds are in the summary but play no part
@@ -13,7 +13,7 @@ in the choice), and writes into ``agents/trained/``:
 - ``<name>/benchmark.json`` (``.md``, ``.png``): the test suite of its direction with the
   conservative and high-performance baselines (and the blend on the full id): the run's own
   test report restricted to the seed and the baselines where it holds them, else run anew;
-- ``<name>/targets.md`` and ``targets.json``: :mod:`agents.targets` on that report;
+- ``<name>/targets.md`` and ``targets.json``: :mod:`svdp_app.targets` on that report;
 - ``<name>/seeds.md``: the run's summary (every seed's validation and test aggregates).
 
 ``<name>`` defaults to ``<algo>_residual_<baseline>_<env name>`` (``<algo>_<env name>`` without
@@ -28,10 +28,15 @@ import sys
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
+from agents.config import ConfigError
+from agents.job_report import baselines_of
+from agents.run_folder import selected_model, summarise
+from agents.store import TRAINED_DIR, load_agent, read_metadata, write_json
 from svdp_gym import protocol as bm
+from svdp_gym.protocol.rollout import evaluate
 
-from .config import ConfigError
-from .store import TRAINED_DIR, read_metadata, write_json
+from . import targets
+from .suite_run import run_policies
 
 SELECTION_RULE = ("the seed with the lowest validation-suite aggregate (geometric mean over the direction's "
                   "validation cases of the rms velocity error over the conservative set's); the test suite "
@@ -93,15 +98,6 @@ def ship(run_out: str | Path, name: str | None = None, dest: str | Path = TRAINE
 
     ``episodes`` (per stochastic case) and ``case_globs`` shrink the test report below the whole
     suite of the direction (for tests; a shipped agent's report is the whole suite)."""
-    from svdp_gym.protocol.rollout import evaluate
-
-    from . import benchmark as agents_benchmark
-    from . import targets
-    from .distributed import selected_model
-    from .evaluation import summarise
-    from .store import load_agent
-    from .training import baselines_of
-
     run_out, dest = Path(run_out), Path(dest)
     summary_path = run_out / "summary.json"
     if not summary_path.is_file():
@@ -132,7 +128,7 @@ def ship(run_out: str | Path, name: str | None = None, dest: str | Path = TRAINE
         if episodes is None and case_globs is None else None
     if report is None:
         specs = {name: _portable(str(target)), **{b: b for b in baselines_of(direction)}}
-        report = agents_benchmark.run(specs, dest / name, "test", episodes, case_globs, workers, progress, [direction])
+        report = run_policies(specs, dest / name, "test", episodes, case_globs, workers, progress, [direction])
     else:
         bm.write_report(report, dest / name)
         print(bm.markdown(report))
@@ -148,7 +144,7 @@ def ship(run_out: str | Path, name: str | None = None, dest: str | Path = TRAINE
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="agents.ship", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="svdp_app.ship", description=__doc__.split("\n\n")[0])
     p.add_argument("run_out", help="the --out folder of train.py --seeds ... --ray")
     p.add_argument("--name", default=None, help="file name of the shipped agent (default from its metadata)")
     p.add_argument("--dest", default=str(TRAINED_DIR), help="destination folder (default agents/trained)")
@@ -158,7 +154,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         ship(args.run_out, args.name, args.dest, args.workers, progress=not args.no_progress)
     except (ValueError, ConfigError) as exc:
-        print(f"agents.ship: error: {exc}", file=sys.stderr)
+        print(f"svdp_app.ship: error: {exc}", file=sys.stderr)
         return 2
     return 0
 

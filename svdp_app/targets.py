@@ -1,7 +1,7 @@
 """The agents' targets, checked on a benchmark report (docs/agents.md, "Targets").
 
-    python -m agents.targets agents/trained/<agent>/benchmark.json
-    python -m agents.targets runs/x/benchmark.json --agent agent --markdown
+    python -m svdp_app.targets agents/trained/<agent>/benchmark.json
+    python -m svdp_app.targets runs/x/benchmark.json --agent agent --markdown
 
 Per direction of the report, the agent against the conservative baseline and against the
 high-performance one (``blended`` on the full id, ``high_performance`` elsewhere):
@@ -176,7 +176,7 @@ def markdown(result: Mapping) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="agents.targets", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="svdp_app.targets", description=__doc__.split("\n\n")[0])
     p.add_argument("report", help="a benchmark.json (train.py --benchmark, the main job's run folder)")
     p.add_argument("--agent", default=None, help="the agent's name in the report (default: its only agent)")
     p.add_argument("--json", default=None, help="also write the results to this file")
@@ -185,7 +185,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         report = json.loads(Path(args.report).read_text())
         results = check(report, args.agent)
     except (OSError, json.JSONDecodeError, KeyError, ValueError) as exc:
-        print(f"agents.targets: error: {exc}", file=sys.stderr)
+        print(f"svdp_app.targets: error: {exc}", file=sys.stderr)
         return 2
     print(f"{report.get('suite', '?')} suite, {args.report}\n")
     for result in results:

@@ -1,4 +1,4 @@
-"""Evaluate one policy, a saved agent or a baseline, on any env variant (``train.py --evaluate``).
+"""Seeded episodes of one policy, a saved agent or a baseline, on any env variant (``train.py --evaluate``).
 
 Agents and baselines go through the same :func:`svdp_gym.protocol.rollout.evaluate`, so their
 figures compare directly; the metrics are the env's own ``episode_metrics``.
@@ -16,9 +16,10 @@ import baselines
 from svdp_gym.constants import PRESSURE_LIMIT_BAR
 from svdp_gym.protocol.rollout import EvaluationResult, evaluate, format_table, plot_traces
 
-from .config import (DEFAULT_ENV, ConfigError, build_env_kwargs, check_baseline, check_env, direction_of,
-                     evaluation_kwargs)
-from .store import load_agent, plain, write_json
+from agents.config import (DEFAULT_ENV, ConfigError, build_env_kwargs, check_baseline, check_env, direction_of,
+                           evaluation_kwargs)
+from agents.run_folder import summarise
+from agents.store import load_agent, plain, write_json
 
 METRICS = (
     ("rms_velocity_error_mm_s", "v rms mm/s"),
@@ -37,17 +38,12 @@ TABLE_FLOATFMT = {**FLOATFMT, **{f"{k}_std": v for k, v in FLOATFMT.items()}}
 """Number formats of the metric columns and of their ``_std`` columns."""
 
 
-def summarise(result: EvaluationResult) -> dict[str, Any]:
-    """Mean and population std of every metric, and the episode count (``evaluation.json``)."""
-    return {"mean": result.mean(), "std": result.std(), "n_episodes": len(result.episodes)}
-
-
 def is_baseline(spec: str) -> bool:
     """A baseline name (and not a file or folder of that name)."""
     return spec in baselines.available() and not Path(spec).exists()
 
 
-def resolve_policy(spec: str, env_id: str | None = None) -> tuple[Any, str, dict[str, Any]]:
+def policy_for_variant(spec: str, env_id: str | None = None) -> tuple[Any, str, dict[str, Any]]:
     """A baseline name or a saved agent path -> (policy, label, the agent's metadata; {} for a baseline).
 
     A baseline runs on ``env_id`` (default :data:`DEFAULT_ENV`); an agent on its own env id
@@ -109,7 +105,7 @@ def evaluate_spec(spec: str, env_id: str | None = None, env_kwargs: dict[str, An
                   episodes: int = 1, seed: int = 0, record: bool = False) -> PolicyEvaluation:
     """Evaluate a baseline name or a saved agent on a variant: the agent's own evaluation kwargs
     (a baseline: none) updated by ``env_kwargs``, without the training-only ones."""
-    policy, label, meta = resolve_policy(spec, env_id)
+    policy, label, meta = policy_for_variant(spec, env_id)
     if not meta:
         env_id = env_id or DEFAULT_ENV
     env_id = env_id or meta["env_id"]

@@ -74,7 +74,7 @@ def test_project_settings_and_their_errors(tmp_path):
     from agents.config import load_project_settings
 
     full = load_project_settings("svdp_gym/SvDP-Full-v0")
-    assert full["validation"]["trajectories"] == ["thesis_quintic", "sinusoid", "multi_segment"]
+    assert full["validation"]["trajectories"] == ["quintic_0.9x", "sinusoid", "multi_segment"]
     assert full["test"] == load_project_settings(POS)["test"]  # merged key by key with default
     (tmp_path / "project.yaml").write_text("default: {eval_every: 3}\n")
     with pytest.raises(ConfigError, match="unknown keys"):
@@ -279,10 +279,10 @@ def test_resolve_config_reads_the_zoo_entry_and_the_command_line():
 
 
 @pytest.mark.parametrize("env_kwargs,expected", [
-    ({}, ["positive/thesis_quintic/nominal", "positive/thesis_ramp/nominal", "positive/fast_1.04x/nominal"]),
-    ({"sensor_noise": True}, ["positive/thesis_quintic/sensor_noise", "positive/thesis_ramp/sensor_noise",
+    ({}, ["positive/quintic_0.9x/nominal", "positive/ramp_0.9x/nominal", "positive/fast_1.04x/nominal"]),
+    ({"sensor_noise": True}, ["positive/quintic_0.9x/sensor_noise", "positive/ramp_0.9x/sensor_noise",
                               "positive/fast_1.04x/both"]),
-    ({"sensor_noise": True, "randomize": True}, ["positive/thesis_quintic/both", "positive/thesis_ramp/both",
+    ({"sensor_noise": True, "randomize": True}, ["positive/quintic_0.9x/both", "positive/ramp_0.9x/both",
                                                  "positive/fast_1.04x/both"]),
 ])
 def test_validation_sample_follows_the_run_conditions(env_kwargs, expected):
@@ -366,7 +366,7 @@ def test_verdict_names_ratios_wins_and_copies():
 
 
 def test_command_line_keeps_its_options():
-    from agents.cli import parser
+    from svdp_app.cli import parser
 
     options = {s for action in parser()._actions for s in action.option_strings}
     assert options >= {

@@ -1,4 +1,4 @@
-"""The benchmark protocol (svdp_gym.protocol, agents.benchmark): suites, seeds, statistics, report, runner."""
+"""The benchmark protocol (svdp_gym.protocol, svdp_app.suite_run): suites, seeds, statistics, report, runner."""
 from __future__ import annotations
 
 import json
@@ -13,7 +13,7 @@ from svdp_gym.task import references as ref
 from svdp_gym.task import trajectories as tr
 from svdp_gym.plant.parameters import NOMINAL
 
-RESOLVER = "agents.benchmark:resolve_policy"
+RESOLVER = "agents.resolver:resolve_policy"
 
 
 @pytest.fixture(scope="module")
@@ -295,7 +295,7 @@ def test_runner_refuses_bad_arguments():
     with pytest.raises(TypeError, match="resolver"):
         bm.run_suite(["conservative"], _tiny_suite(), progress=False, resolver="no_colon")
     with pytest.raises(ValueError, match="resolver"):
-        bm.load_resolver("agents.benchmark:missing")
+        bm.load_resolver("agents.resolver:missing")
     with pytest.raises(TypeError, match="predict"):
         bm.run_suite(["conservative"], _tiny_suite(), workers=1, progress=False, resolver=lambda spec, d: object())
 
@@ -303,7 +303,7 @@ def test_runner_refuses_bad_arguments():
 @pytest.mark.slow  # importing the baselines (scipy.signal) takes a few seconds
 def test_resolve_policy():
     import baselines
-    from agents.benchmark import resolve_policy
+    from agents.resolver import resolve_policy
     from agents.store import TRAINED_DIR
 
     policy = resolve_policy("conservative", "negative")
@@ -318,7 +318,7 @@ def test_resolve_policy():
 
 @pytest.mark.slow
 def test_cli_refuses_an_unknown_policy(capsys):
-    from agents.benchmark import main
+    from svdp_app.suite_run import main
 
     assert main(["--benchmark", "no_such_policy", "--out", "unused"]) == 2
     assert "neither a baseline" in capsys.readouterr().err

@@ -28,7 +28,7 @@ def test_asdict_round_trips_through_yaml_and_json(config):
 def test_unknown_keys_are_named_with_the_accepted_ones():
     with pytest.raises(ValueError, match=r"reward has unknown keys \['weight'\]; accepted keys: \['action_rate_scale_per_s'"):
         gym.make("svdp_gym/SvDP-Positive-v0", reward={"weight": 1.0})
-    with pytest.raises(TypeError, match="randomize must be a RandomizationRanges or a dict"):
+    with pytest.raises(TypeError, match="randomize must be .*a RandomizationRanges or a dict"):
         gym.make("svdp_gym/SvDP-Positive-v0", randomize="yes")
 
 

@@ -1,4 +1,4 @@
-"""Training and evaluation on Ray (agents.distributed), on real Ray instances started here.
+"""Training and evaluation on Ray (svdp_app.distributed), on real Ray instances started here.
 
 The runs go through ``train.py`` in a subprocess, as a user runs them: an embedded local
 instance (``--ray local --ray-cpus 2``), a two-node ``ray.cluster_utils.Cluster`` on this
@@ -23,8 +23,10 @@ pytest.importorskip("ray.tune")
 pytestmark = pytest.mark.distributed
 import ray  # noqa: E402
 
-from agents import distributed as dist  # noqa: E402
 from agents.config import ConfigError  # noqa: E402
+from agents.resolver import RESOLVER  # noqa: E402
+from svdp_app import distributed as dist  # noqa: E402
+from svdp_app.distributed.suites import _chunks  # noqa: E402
 from svdp_gym import protocol as bm  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -218,7 +220,7 @@ def test_benchmark_on_ray_matches_the_process_pool(local_ray):
     suite = dist.suite_subset("validation", None, ["negative/thesis_ramp/nominal", "full/thesis_ramp/nominal",
                                                    "positive/thesis_ramp/randomize"], 2)
     specs = {"conservative": "conservative", "blended": "blended"}  # blended exists for the full id only
-    pooled = bm.run_suite(specs, suite, workers=2, progress=False, resolver=dist.RESOLVER)
+    pooled = bm.run_suite(specs, suite, workers=2, progress=False, resolver=RESOLVER)
     on_ray = dist.run_suite_on_ray(specs, suite, progress=False, chunks_per_cpu=3)
     assert json.dumps(on_ray, sort_keys=True) == json.dumps(pooled, sort_keys=True)
     cases = on_ray["policies"]["blended"]["cases"]
@@ -247,7 +249,7 @@ def test_benchmark_command_runs_on_ray(tmp_path, capsys):
 
 def test_chunks_deal_every_episode_once():
     suite = dist.suite_subset("test", "negative", [], 3)
-    chunks = dist._chunks(suite, 4)
+    chunks = _chunks(suite, 4)
     dealt = sorted((c.name, s) for chunk in chunks for c in chunk.cases for s in c.seeds)
     assert dealt == sorted((c.name, s) for c in suite.cases for s in c.seeds)
     assert len(chunks) == 4 and max(ch.episodes() for ch in chunks) - min(ch.episodes() for ch in chunks) <= 1
@@ -258,7 +260,7 @@ def test_options_are_checked(tmp_path):
     for bad in ("0,0", "a,1", "", "2000000"):
         with pytest.raises(ConfigError, match="--seeds"):
             dist.parse_seeds(bad)
-    with pytest.raises(ConfigError, match="no case of the test suite"):
+    with pytest.raises(ConfigError, match="no test-suite case matches"):
         dist.suite_subset("test", "positive", ["full/*"])
     path = tmp_path / "s.yaml"
     for text, message in (("space: {learning_rate: {loguniform: [0, 1.0e-3]}}", "low > 0"),
@@ -276,8 +278,32 @@ def test_options_are_checked(tmp_path):
     assert len({json.dumps(s, sort_keys=True) for s in sweep.samples()}) == 2
 
 
+def test_ray_training_gets_every_training_option(monkeypatch):
+    """train.py --seeds ... --ray: the distributed run's configuration is the single run's, so that
+    --hyperparams (once dropped on this path) and the other training options reach the trials."""
+    import svdp_app.distributed
+    from svdp_app.cli import main
+
+    calls = []
+
+    def record(config, options, out=None, **kwargs):
+        calls.append((config, options, kwargs))
+        return {"failed": []}
+
+    monkeypatch.setattr(svdp_app.distributed, "run_distributed", record)
+    assert main(["--seeds", "1,2", "--ray", "auto", "--hyperparams", "learning_rate=0.0001", "batch_size=64",
+                 "--timesteps", "500", "--n-envs", "2", "--eval-freq", "100", "--env-kwargs", "sensor_noise=true",
+                 "--suite-episodes", "2", "--episodes", "3"]) == 0
+    (config, options, kwargs), = calls
+    assert config.hyperparams["learning_rate"] == 0.0001 and config.hyperparams["batch_size"] == 64
+    assert (config.seed, config.n_timesteps, config.n_envs, config.eval_freq) == (1, 500, 2, 100)
+    assert config.env_kwargs["sensor_noise"] is True
+    assert (options.seeds, options.address, options.suite_episodes) == ((1, 2), "auto", 2)
+    assert kwargs == {"episodes": 3, "eval_seed": 0}
+
+
 def test_cli_refuses_ray_with_evaluate(capsys):
-    from agents.cli import main
+    from svdp_app.cli import main
 
     assert main(["--evaluate", "conservative", "--ray"]) == 2
     assert "--ray" in capsys.readouterr().err
@@ -285,8 +311,8 @@ def test_cli_refuses_ray_with_evaluate(capsys):
 
 @pytest.mark.slow
 def test_single_machine_workflow_does_not_import_ray():
-    """The env, train.py's modules and agents.distributed itself load without Ray (installed here)."""
-    code = ("import sys, gymnasium as gym, svdp_gym, agents.cli, agents.training, agents.benchmark, agents.distributed; "
+    """The env, train.py's modules and svdp_app.distributed itself load without Ray (installed here)."""
+    code = ("import sys, gymnasium as gym, svdp_gym, svdp_app.cli, agents.training, svdp_app.suite_run, svdp_app.distributed; "
             "gym.make('svdp_gym/SvDP-Positive-v0').reset(seed=0); print(sorted(m for m in sys.modules if m == 'ray' "
             "or m.startswith('ray.')))")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)

@@ -22,7 +22,7 @@ import ray  # noqa: E402
 from ray.rllib.algorithms.ppo import PPOConfig  # noqa: E402
 from ray.rllib.core.rl_module.default_model_config import DefaultModelConfig  # noqa: E402
 
-from agents import distributed as dist  # noqa: E402
+from svdp_app import distributed as dist  # noqa: E402
 from examples import rllib_policy as rp  # noqa: E402
 from svdp_gym import protocol as bm  # noqa: E402
 from svdp_gym.protocol.rollout import rollout  # noqa: E402

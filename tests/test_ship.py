@@ -1,4 +1,4 @@
-"""agents.ship: the validation-selected seed goes to the destination with its reports."""
+"""svdp_app.ship: the validation-selected seed goes to the destination with its reports."""
 from __future__ import annotations
 
 import json
@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from agents import ship
+from svdp_app import ship
 from agents.store import load_agent, shipped_agents
 
 
@@ -43,7 +43,7 @@ def test_ship_takes_the_lowest_validation_ratio_and_writes_the_reports(seeds_run
     assert shipped_agents(dest) == [target]
     meta = json.loads(target.with_suffix(".json").read_text())
     assert meta["shipped"]["seed"] == 1 and meta["shipped"]["validation_ratio"] == 0.7
-    from agents.distributed import selected_model
+    from agents.run_folder import selected_model
 
     assert meta["shipped"]["source"] == ship._portable(str(selected_model(runs[1])))  # seed 1's selected model
     # the command as the seed's command.txt holds it, without this machine's interpreter path

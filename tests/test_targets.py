@@ -1,11 +1,11 @@
-"""agents.targets on reports with known per-episode figures (built by the benchmark's own builder)."""
+"""svdp_app.targets on reports with known per-episode figures (built by the benchmark's own builder)."""
 from __future__ import annotations
 
 import json
 
 import pytest
 
-from agents import targets
+from svdp_app import targets
 from svdp_gym import protocol as bm
 
 CASES = ("positive/thesis_quintic/nominal", "positive/thesis_quintic/sensor_noise", "positive/thesis_ramp/both")
