@@ -1,6 +1,6 @@
 """The plant parameters (appendix A, table A.1) and the units the table fits are made in.
 
-The fits below ``tools/`` are written in the units the thesis prints (bar, rpm, l/min) and
+The fits in ``tools/`` are written in the units the thesis prints (bar, rpm, l/min) and
 converted to SI with these factors; every physical constant comes from ``SvdpParameters``.
 """
 from __future__ import annotations
