@@ -14,6 +14,7 @@ from svdp_gym.plant.parameters import SvdpParameters
 from svdp_gym.task.reward import RewardConfig
 from svdp_gym.task.sensors import SensorConfig
 from svdp_gym.vector import SvdpVectorEnv
+from svdp_gym.vector import kernel as kn
 from svdp_gym.vector import random as pcg
 
 IDS = list(svdp_gym.ENV_IDS)
@@ -157,6 +158,23 @@ def test_per_env_attributes_follow_each_envs_draws():
     assert env.get_attr("action_repeat") == (1, 1, 1)
     with pytest.raises(AttributeError, match="name must be one of"):
         env.get_attr("plant")
+
+
+def test_reference_table_keeps_every_envs_reference_through_redraws():
+    env = SvdpVectorEnv(6, direction="full", trajectory="random")
+    env.reset(seed=2)
+    for _ in range(8):  # slots reused, abandoned, moved by compaction
+        env.reset()
+        batch = env.batch
+        for i, traj in enumerate(env.get_attr("trajectory")):
+            start, n = int(batch.episode[i, kn.E_REF_OFFSET]), len(traj)
+            assert np.array_equal(batch.refs[0, start:start + n], traj.position_m)
+            assert np.array_equal(batch.refs[1, start:start + n], traj.velocity_m_s)
+            assert np.array_equal(batch.refs[2, start:start + n], traj.acceleration_m_s2)
+            assert np.all(batch.refs[0, start + n:start + n + 101] == traj.position_m[-1])
+            assert not np.any(batch.refs[1:, start + n:start + n + 101])
+    live = sum(len(t) + 101 for t in env.get_attr("trajectory"))
+    assert batch.refs.shape[1] < 4 * live
 
 
 def test_pcg64_kernel_draws_numpys_normals():

@@ -7,9 +7,10 @@ objects where it can (``references.draw``, ``parameters.randomize``, ``compile_m
 the rows of that env; the generator's state then lives in the ``rng`` rows, which the step
 kernel advances (:mod:`svdp_gym.vector.random`).
 
-References live in a table of rows (position, velocity, acceleration, padded past the end
-as the single env pads them); envs of a fixed trajectory share row 0, a random reference
-takes the env's own row.
+References live in one table of three rows (position, velocity, acceleration), each env's
+samples from its offset on, padded past the end as the single env pads them: envs of a fixed
+trajectory share the samples at offset 0, a random reference takes a slot of the env's own,
+reused while the next draw fits, so memory follows the references' real lengths.
 """
 from __future__ import annotations
 
@@ -129,32 +130,57 @@ class Batch:
         self.step_out = np.zeros((n, kn.N_STEP_OUT))
         self.clipped = np.zeros(n, dtype=np.int64)
         self.reasons = np.zeros(n, dtype=np.int8)
-        self.refs = np.zeros((n if random_reference else 1, 3, len(trajectory) + _PAD))
-        for row in range(self.refs.shape[0]):
-            self._write_reference(row, trajectory)
+        self._shared = len(trajectory) + _PAD  # the shared reference's samples, at offset 0
+        self.refs = np.zeros((3, self._shared))
+        self._write(0, trajectory)
+        self.slot_size = np.zeros(n, dtype=np.int64)  # samples of each env's own slot (random references)
+        self._used = self._shared
         self.reference_summary[:] = reference_info(trajectory)
         self._set_episode_length(slice(None), trajectory)
 
     # ------------------------------------------------------------------ references
-    def _write_reference(self, row: int, traj: Trajectory) -> None:
+    def _write(self, offset: int, traj: Trajectory) -> None:
         n = len(traj)
-        if n + _PAD > self.refs.shape[2]:
-            self._grow(n + _PAD)
-        table = self.refs[row]
-        table[kn.REF_POSITION, :n] = traj.position_m
-        table[kn.REF_POSITION, n:] = traj.position_m[-1]
-        table[kn.REF_VELOCITY, :n] = traj.velocity_m_s
-        table[kn.REF_VELOCITY, n:] = 0.0
-        table[kn.REF_ACCELERATION, :n] = traj.acceleration_m_s2
-        table[kn.REF_ACCELERATION, n:] = 0.0
+        stop = offset + n + _PAD
+        self.refs[kn.REF_POSITION, offset:offset + n] = traj.position_m
+        self.refs[kn.REF_POSITION, offset + n:stop] = traj.position_m[-1]
+        self.refs[kn.REF_VELOCITY, offset:offset + n] = traj.velocity_m_s
+        self.refs[kn.REF_VELOCITY, offset + n:stop] = 0.0
+        self.refs[kn.REF_ACCELERATION, offset:offset + n] = traj.acceleration_m_s2
+        self.refs[kn.REF_ACCELERATION, offset + n:stop] = 0.0
 
-    def _grow(self, length: int) -> None:
-        """Longer rows (by a quarter more than asked, so a stream of draws reallocates rarely)."""
-        old = self.refs
-        new = np.zeros((old.shape[0], 3, max(length, int(1.25 * old.shape[2]))))
-        new[:, :, :old.shape[2]] = old
-        new[:, kn.REF_POSITION, old.shape[2]:] = old[:, kn.REF_POSITION, -1:]
+    def _place_reference(self, i: int, traj: Trajectory) -> None:
+        """Env ``i``'s own reference into its slot, or a new slot at the end of the table where it
+        does not fit or would leave more than half the slot idle (compacted into a new table
+        when the end has no room)."""
+        need = len(traj) + _PAD
+        if need > self.slot_size[i] or 2 * need < self.slot_size[i]:  # too small, or mostly idle
+            if self._used + need > self.refs.shape[1]:  # no room at the end
+                self._compact(i, need)
+            self.episode[i, kn.E_REF_OFFSET] = self._used
+            self.slot_size[i] = need
+            self._used += need
+        self._write(int(self.episode[i, kn.E_REF_OFFSET]), traj)
+
+    def _compact(self, moving: int, need: int) -> None:
+        """Copy every live slot but ``moving``'s to the front of a new table with half as much again
+        free (so the table stays under about twice the live samples, and moves rarely)."""
+        live = self._shared + int(self.slot_size.sum() - self.slot_size[moving]) + need
+        new = np.zeros((3, live + live // 2))
+        new[:, :self._shared] = self.refs[:, :self._shared]
+        used = self._shared
+        for j in np.flatnonzero(self.slot_size).tolist():
+            if j == moving:
+                continue
+            size = int(self.slot_size[j])
+            start = int(self.episode[j, kn.E_REF_OFFSET])
+            new[:, used:used + size] = self.refs[:, start:start + size]
+            self.episode[j, kn.E_REF_OFFSET] = used
+            used += size
+        self.slot_size[moving] = 0
+        self.episode[moving, kn.E_REF_OFFSET] = 0
         self.refs = new
+        self._used = used
 
     def _set_episode_length(self, rows, traj: Trajectory) -> None:
         self.episode[rows, kn.E_END] = len(traj) if traj.direction == 0 else traj.evaluation_window[1]
@@ -175,8 +201,7 @@ class Batch:
         if self.random_reference:
             traj = draw_reference(self.sign, generator)
             self.trajectories[i] = traj
-            self._write_reference(i, traj)
-            self.episode[i, kn.E_REF_ROW] = i
+            self._place_reference(i, traj)
             self._set_episode_length(i, traj)
             self.reference_summary[i] = reference_info(traj)
         traj = self.trajectories[i]

@@ -218,13 +218,13 @@ class SvdpVectorEnv(VectorEnv):
         batch = self.batch
         s = batch.state
         k = batch.episode[:, kn.E_PERIOD]
-        row = batch.episode[:, kn.E_REF_ROW]
+        j = batch.episode[:, kn.E_REF_OFFSET] + k
         end = batch.episode[:, kn.E_END]
         infos = {
             "piston_position_m": s[:, X_POS].copy(),
             "piston_velocity_m_s": s[:, X_VEL].copy(),
-            "reference_position_m": batch.refs[row, kn.REF_POSITION, k],
-            "reference_velocity_m_s": batch.refs[row, kn.REF_VELOCITY, k],
+            "reference_position_m": batch.refs[kn.REF_POSITION, j],
+            "reference_velocity_m_s": batch.refs[kn.REF_VELOCITY, j],
             "p_piston_bar": s[:, X_PP] * 1e-5,
             "p_rod_bar": s[:, X_PR] * 1e-5,
             "servo_speed_rpm": s[:, X_W] * RAD_S_TO_RPM,

@@ -41,7 +41,7 @@ N_REWARD_CONFIG = 10
  M_LIMIT_MAX, M_ENERGY_START_SET, M_ENERGY_END_SET) = range(10)
 N_METRICS = 10
 # episode: per-env integer columns
-E_PERIOD, E_END, E_WINDOW_START, E_WINDOW_STOP, E_REF_ROW, E_CLIPS_TOTAL = range(6)
+E_PERIOD, E_END, E_WINDOW_START, E_WINDOW_STOP, E_REF_OFFSET, E_CLIPS_TOTAL = range(6)
 N_EPISODE = 6
 # episode: per-env float columns
 F_PREV_SERVO, F_PREV_VALVE, F_LOSS_ENERGY, F_SPEED_LIMIT, F_STOP_HIGH = range(5)
@@ -49,7 +49,7 @@ N_EPISODE_FLOAT = 5
 # step outputs: per-env float columns (the per-step info values)
 O_COST, O_COST_MAX, O_TRACKING, O_POSITION, O_ENERGY, O_RATE, O_PRESSURE, O_POWER = range(8)
 N_STEP_OUT = 8
-# references: rows of the reference table
+# references: rows of the reference table (columns: the samples of every env's reference, from its offset)
 REF_POSITION, REF_VELOCITY, REF_ACCELERATION = range(3)
 # termination reasons
 REASON_NONE, REASON_END_STOP, REASON_NON_FINITE = range(3)
@@ -66,10 +66,10 @@ def observe(i, state, sensor, episode, episode_float, refs, obs):
     """Env ``i``'s observation into ``obs[i]`` (``SvdpEnv._observation``)."""
     inv = _INV_SCALES
     k = episode[i, E_PERIOD]
-    row = episode[i, E_REF_ROW]
+    j = episode[i, E_REF_OFFSET] + k
     s = state[i]
-    ref_x = refs[row, REF_POSITION, k]
-    ref_vel = refs[row, REF_VELOCITY, k]
+    ref_x = refs[REF_POSITION, j]
+    ref_vel = refs[REF_VELOCITY, j]
     measured_x = sensor[i, MEASURED_X]
     measured_v = sensor[i, MEASURED_V]
     out = obs[i]
@@ -80,11 +80,11 @@ def observe(i, state, sensor, episode, episode_float, refs, obs):
     out[4] = s[X_W] * inv[4]
     out[5] = ref_x * inv[5]
     out[6] = ref_vel * inv[6]
-    out[7] = refs[row, REF_ACCELERATION, k] * inv[7]
-    out[8] = refs[row, REF_VELOCITY, k + _P1] * inv[8]
-    out[9] = refs[row, REF_VELOCITY, k + _P2] * inv[9]
-    out[10] = refs[row, REF_VELOCITY, k + _P3] * inv[10]
-    out[11] = refs[row, REF_VELOCITY, k + _P4] * inv[11]
+    out[7] = refs[REF_ACCELERATION, j] * inv[7]
+    out[8] = refs[REF_VELOCITY, j + _P1] * inv[8]
+    out[9] = refs[REF_VELOCITY, j + _P2] * inv[9]
+    out[10] = refs[REF_VELOCITY, j + _P3] * inv[10]
+    out[11] = refs[REF_VELOCITY, j + _P4] * inv[11]
     out[12] = (ref_vel - measured_v) * inv[12]
     out[13] = (ref_x - measured_x) * inv[13]
     out[14] = episode_float[i, F_PREV_SERVO]
@@ -148,7 +148,7 @@ def agent_step(i, actions, action_repeat, substeps, state, energy, pv, tabs, jac
     u_i[2] = 0.0
     work = (jac[i], lu[i], piv[i], control[i], x_cache[i], alg_cache[i], f_cache[i], counters[i])
     pv_i = pv[i]
-    row = episode[i, E_REF_ROW]
+    offset = episode[i, E_REF_OFFSET]
     window_start = episode[i, E_WINDOW_START]
     window_stop = episode[i, E_WINDOW_STOP]
     window_last = window_stop - 1
@@ -185,8 +185,8 @@ def agent_step(i, actions, action_repeat, substeps, state, energy, pv, tabs, jac
         position = x[X_POS]
         p_p = x[X_PP]
         p_r = x[X_PR]
-        velocity_error = refs[row, REF_VELOCITY, k] - x[X_VEL]
-        position_error = refs[row, REF_POSITION, k] - position
+        velocity_error = refs[REF_VELOCITY, offset + k] - x[X_VEL]
+        position_error = refs[REF_POSITION, offset + k] - position
         loss_now = e_j[1] + e_j[2]  # valve + relief throttled energy since reset
         throttled_power = (loss_now - loss_energy) / _DT
         loss_energy = loss_now
