@@ -10,11 +10,11 @@ builds the env. ``env_config`` is a plain dict; the env turns the mappings under
 :func:`svdp_gym.protocol.rollout.rollout` and the benchmark suites call: one ``forward_inference``,
 then what RLlib's default module-to-env pipeline does when not exploring (the inference action
 distribution made deterministic, the action unsquashed to the env's bounds when
-``normalize_actions``, else clipped when ``clip_actions``). :func:`resolve_policy` is the
-benchmark resolver for RLlib checkpoints (written by :func:`save_policy`) and the baselines:
+``normalize_actions``, else clipped when ``clip_actions``). :func:`resolve_rllib_policy` is the
+suites' resolver for RLlib checkpoints (written by :func:`save_policy`) and the baselines:
 
     run_suite_on_ray({"conservative": "conservative", "ppo": "runs/rllib_ppo/checkpoint"}, "test",
-                     resolver="rllib_policy:resolve_policy")
+                     resolver=RESOLVER)
 
 RLlib pins its own Gymnasium, so this runs in a venv of its own (see docs/distributed.md).
 """
@@ -33,7 +33,7 @@ from svdp_gym.constants import ENV_IDS
 
 METADATA = "svdp_policy.json"
 """Written into an RLlib checkpoint by :func:`save_policy`: what :func:`load_policy` needs."""
-RESOLVER = "rllib_policy:resolve_policy"
+RESOLVER = "rllib_policy:resolve_rllib_policy"
 ENV_OF = {direction: f"svdp_gym:{env_id}" for env_id, direction in ENV_IDS.items()}
 """Direction -> module-prefixed env id (what RLlib is given)."""
 
@@ -110,15 +110,15 @@ def load_policy(path: str | Path, name: str | None = None):
     return AgentPolicy(model, action_repeat=meta["action_repeat"], name=name or f"rllib {meta['algo']}")
 
 
-def resolve_policy(spec: Any, direction: str) -> Any:
-    """Benchmark resolver: a baseline name, or an RLlib checkpoint (None outside its direction)."""
+def resolve_rllib_policy(spec: Any, direction: str) -> Any:
+    """Suite resolver: an RLlib checkpoint (None outside its direction), else what
+    :func:`agents.resolver.resolve_policy` makes of the spec (a baseline)."""
     import baselines
 
     if isinstance(spec, str) and spec in baselines.available():
-        try:
-            return baselines.make(spec, direction)
-        except ValueError:  # the family has no controller for this direction
-            return None
+        from agents.resolver import resolve_policy
+
+        return resolve_policy(spec, direction)
     return load_policy(spec) if read_metadata(spec)["direction"] == direction else None
 
 

@@ -28,7 +28,7 @@ from svdp_gym import protocol as bm  # noqa: E402
 from svdp_gym.protocol.rollout import rollout  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-RESOLVER = "examples.rllib_policy:resolve_policy"
+RESOLVER = "examples.rllib_policy:resolve_rllib_policy"
 """The resolver by a name that pool workers and Ray workers (which get the driver's working
 directory on their path) import from the repository root."""
 ENV_CONFIG = {"action_repeat": 20, "reward": {"velocity_error_scale_m_s": 0.05}}
@@ -88,8 +88,8 @@ def test_policy_runs_the_suite_like_a_rollout(trained, tmp_path):
     _, path = trained
     meta = json.loads((path / rp.METADATA).read_text())
     assert (meta["direction"], meta["action_repeat"], meta["env_config"]) == ("positive", 20, ENV_CONFIG)
-    policy = rp.resolve_policy(str(path), "positive")
-    assert policy.action_repeat == 20 and rp.resolve_policy(str(path), "negative") is None
+    policy = rp.resolve_rllib_policy(str(path), "positive")
+    assert policy.action_repeat == 20 and rp.resolve_rllib_policy(str(path), "negative") is None
     suite = dist.suite_subset("test", None, CASES)
     specs = {"conservative": "conservative", "ppo": str(path)}
     report = bm.run_suite(specs, suite, workers=2, progress=False, resolver=RESOLVER)
