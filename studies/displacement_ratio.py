@@ -125,8 +125,8 @@ TRACKING_COLUMNS = [
     ("positive_ramp_rms_velocity_error_mm_s", "+ ramp e_rms [mm/s]"),
     ("negative_quintic_rms_velocity_error_mm_s", "- quintic e_rms [mm/s]"),
     ("negative_ramp_rms_velocity_error_mm_s", "- ramp e_rms [mm/s]"),
-    ("positive_quintic_max_limit_excess_bar", "+ quintic over 25 bar [bar]"),
-    ("negative_quintic_max_limit_excess_bar", "- quintic over 25 bar [bar]"),
+    ("positive_quintic_max_limit_excess_bar", "+ quintic max cost [bar]"),
+    ("negative_quintic_max_limit_excess_bar", "- quintic max cost [bar]"),
 ]
 ENERGY_COLUMNS = [
     ("delta_over_alpha", "delta/alpha"),
