@@ -188,9 +188,10 @@ def summary(rows: list[dict], match_bar: float | None) -> str:
             f"zeta {last['negative_damping']:.3f}.")
     if match_bar is not None:
         return f"{head} The natural frequencies of G_s+ (250 rpm) and G_s11- meet at p_spring = {match_bar:.2f} bar."
-    return (f"{head} G_s+ (250 rpm) stays below G_s11- over the swept range: at {last['crack_pressure_bar']:g} bar "
-            f"it reaches {ratio:.1%} of it; no crack pressure up to {rows[-1]['crack_pressure_bar']:g} bar "
-            f"matches the two (the model accepts up to {CRACK_RANGE_BAR[1]:g} bar).")
+    side = "below" if ratio < 1.0 else "above"
+    return (f"{head} G_s+ (250 rpm) stays {side} G_s11- over the swept range: at {last['crack_pressure_bar']:g} bar "
+            f"it is at {ratio:.1%} of it; no crack pressure from {rows[0]['crack_pressure_bar']:g} to "
+            f"{last['crack_pressure_bar']:g} bar matches the two (the model accepts up to {CRACK_RANGE_BAR[1]:g} bar).")
 
 
 def plot(rows: list[dict], path: Path) -> None:

@@ -147,5 +147,5 @@ def test_both_commands_write_their_outputs(tmp_path, capsys):
     assert [r["crack_pressure_bar"] for r in rows] == [2.5, 20.0]
     assert rows[1]["thesis_min_p_piston_bar"] == 9.68
     printed = capsys.readouterr().out
-    assert "no crack pressure up to 20 bar" in printed
+    assert "no crack pressure from 2.5 to 20 bar matches" in printed
     assert "Positive: relief at delta/alpha 0.900, floor at 1.100" in printed
