@@ -7,10 +7,9 @@
   agent sees some observation entries only; :class:`AgentPolicy` replays a trained agent
   (residual or not, on its entries) on a plain env for evaluation.
 - ``agents/trained/*.zip``: shipped models, each with ``<name>.json`` (metadata + evaluation)
-  and ``<name>/`` (test-suite report and targets, written by :mod:`svdp_app.ship`);
+  and ``<name>/`` (test-suite report and targets, written by the ship command, docs/agents.md);
   :func:`load_agent` rebuilds the policy from the zip path alone, :func:`shipped_agents`
   lists them.
-
 - :func:`agents.resolver.resolve_policy`: the one resolver of a policy spec (a baseline name or
   a saved agent's path) for a direction; :data:`agents.resolver.RESOLVER` is its import string
   for :func:`svdp_gym.protocol.run_suite`.
@@ -19,7 +18,8 @@ Training lives in :mod:`agents.training` (``train``, ``run_job``; imports torch 
 stable-baselines3) with its pieces by concern: :mod:`agents.run_config`, :mod:`agents.learner`,
 :mod:`agents.validation_sample`, :mod:`agents.periodic_evaluation`, :mod:`agents.run_folder`,
 :mod:`agents.job_report`. The command line of ``train.py`` and the programs on top (suite
-runs, compare, Ray, ship, targets) are the application, :mod:`svdp_app`. See docs/agents.md.
+runs, compare, Ray, ship, targets) are the application layer above this library, which
+imports nothing of it. See docs/agents.md.
 """
 from .config import ALGOS, ConfigError, build_env_kwargs, load_hyperparams, parse_kwargs
 from .residual import AgentPolicy, ObservationSubset, ResidualWrapper, compose

@@ -1,7 +1,7 @@
 """What a user configures: algorithm, hyperparameters, env id, env kwargs, baseline name.
 
 Every check here raises :class:`ConfigError` with a message that names the bad value, so the
-command line (``svdp_app.cli``) can report it in one line.
+command line can report it in one line.
 
 Hyperparameters (``agents/hyperparams/<algo>.yaml``, rl-baselines3-zoo's own schema)
 ------------------------------------------------------------------------------------
