@@ -72,7 +72,8 @@ def parser(prog: str = PROG) -> argparse.ArgumentParser:
     p.add_argument("--no-compare", action="store_true", help="after training, skip the test-suite report")
     p.add_argument("--no-progress-bar", action="store_true")
     p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
-    ray = p.add_argument_group("training on Ray (svdp_app.distributed, docs/distributed.md; needs the 'distributed' extra)")
+    ray = p.add_argument_group(
+        "training on Ray (svdp_app.distributed, docs/distributed.md; needs the 'distributed' extra)")
     ray.add_argument("--seeds", default=None, metavar="K,K,...|N",
                      help="train one run per seed as Ray Tune trials; with --benchmark / --compare: N episodes "
                           "per stochastic case (default 10)")
