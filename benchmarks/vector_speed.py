@@ -29,9 +29,8 @@ import gymnasium as gym
 import numba
 import numpy as np
 
-import svdp_gym  # noqa: F401 (registers the ids)
 from svdp_gym.plant import rest_state, simulate
-from svdp_gym.vector import SvdpVectorEnv
+from svdp_gym.vector import SvdpVectorEnv  # importing svdp_gym registers the ids
 
 ENV_ID = "svdp_gym/SvDP-Positive-v0"
 

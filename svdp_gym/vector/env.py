@@ -22,19 +22,14 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from svdp_gym.constants import RAD_S_TO_RPM
 from svdp_gym.env import REWARD_TERM_KEYS, SvdpEnv
-from svdp_gym.plant.model import X_POS, X_PP, X_PR, X_SPP, X_VEL, X_W
 from svdp_gym.plant.simulation import DEFAULT_SUBSTEPS
 from svdp_gym.vector import kernel as kn
 from svdp_gym.vector.batch import Batch
 
 _REASONS = {kn.REASON_END_STOP: "end_stop", kn.REASON_NON_FINITE: "non_finite_state"}
-_REFERENCE_KEYS = ("reference_family", "reference_start_m", "reference_end_m", "reference_peak_speed_m_s",
-                   "reference_duration_s")
-_STEP_KEYS = ("cost", "cost_max", *REWARD_TERM_KEYS, "throttled_power_w")
-_STEP_COLUMNS = (kn.O_COST, kn.O_COST_MAX, kn.O_TRACKING, kn.O_POSITION, kn.O_ENERGY, kn.O_RATE, kn.O_PRESSURE,
-                 kn.O_POWER)
+_NEUTRAL_KEYS = ("cost", "cost_max", *REWARD_TERM_KEYS, "throttled_power_w", "action_clipped", "clipped_actions_total")
+"""The per-step keys a reset info holds at 0 (``SvdpEnv``'s neutral step info)."""
 PER_ENV_ATTRIBUTES = ("params", "trajectory", "servo_speed_limit_rad_s", "np_random", "np_random_seed")
 """Attributes of ``SvdpEnv`` that differ between the envs of a batch (``get_attr`` gives one per env)."""
 KWARGS = ("num_envs", "direction", "trajectory", "start", "sensor_noise", "randomize", "action_repeat", "params",
@@ -215,35 +210,18 @@ class SvdpVectorEnv(VectorEnv):
         return values
 
     def _state_infos(self) -> dict[str, np.ndarray]:
+        """Every env's info values as they stand (one block per dtype, a row per key)."""
         batch = self.batch
-        s = batch.state
-        k = batch.episode[:, kn.E_PERIOD]
-        j = batch.episode[:, kn.E_REF_OFFSET] + k
-        end = batch.episode[:, kn.E_END]
-        infos = {
-            "piston_position_m": s[:, X_POS].copy(),
-            "piston_velocity_m_s": s[:, X_VEL].copy(),
-            "reference_position_m": batch.refs[kn.REF_POSITION, j],
-            "reference_velocity_m_s": batch.refs[kn.REF_VELOCITY, j],
-            "p_piston_bar": s[:, X_PP] * 1e-5,
-            "p_rod_bar": s[:, X_PR] * 1e-5,
-            "servo_speed_rpm": s[:, X_W] * RAD_S_TO_RPM,
-            "valve_spool": s[:, X_SPP].copy(),
-        }
-        for key, column in zip(_STEP_KEYS, _STEP_COLUMNS):
-            infos[key] = batch.step_out[:, column].copy()
-        infos["action_clipped"] = batch.clipped.copy()
-        infos["clipped_actions_total"] = batch.episode[:, kn.E_CLIPS_TOTAL].copy()
-        infos["remaining_periods"] = np.where(end > k, end - k, 0)
-        infos["reference_family"] = batch.reference_summary[:, 0].astype(np.int64)
-        for j, key in enumerate(_REFERENCE_KEYS[1:], start=1):
-            infos[key] = batch.reference_summary[:, j].copy()
-        return infos
+        floats = np.empty((len(kn.FLOAT_INFO_KEYS), self.num_envs))
+        ints = np.empty((len(kn.INT_INFO_KEYS), self.num_envs), dtype=np.int64)
+        kn.fill_infos(batch.state, batch.episode, batch.refs, batch.step_out, batch.clipped, batch.reference_summary,
+                      floats, ints)
+        return {**dict(zip(kn.FLOAT_INFO_KEYS, floats)), **dict(zip(kn.INT_INFO_KEYS, ints))}
 
     def _reset_infos(self, infos: dict[str, Any], mask: np.ndarray) -> dict[str, Any]:
         """The reset info of the envs in ``mask`` (step keys at their neutral 0) into ``infos``."""
         fresh = self._state_infos()
-        for key in (*_STEP_KEYS, "action_clipped", "clipped_actions_total"):
+        for key in _NEUTRAL_KEYS:
             fresh[key][mask] = 0
         for key, values in fresh.items():
             if key in infos:
@@ -255,10 +233,16 @@ class SvdpVectorEnv(VectorEnv):
         return infos
 
     def _step_infos(self, active: np.ndarray, done: np.ndarray) -> dict[str, Any]:
+        values = self._state_infos()
+        masks = np.empty((len(values), self.num_envs), dtype=np.bool_)
+        masks[:] = active
+        if not active.all():
+            for key, row in values.items():
+                row[~active] = 0
         infos: dict[str, Any] = {}
-        for key, values in self._state_infos().items():
-            infos[key] = np.where(active, values, np.zeros((), values.dtype))
-            infos[f"_{key}"] = active.copy()
+        for key, mask in zip(values, masks):
+            infos[key] = values[key]
+            infos[f"_{key}"] = mask
         terminated = active & self.batch.terminated
         if terminated.any():
             reasons = np.full(self.num_envs, None, dtype=object)

@@ -18,9 +18,9 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from svdp_gym.constants import CONTROL_PERIOD_S, END_STOP_TOLERANCE_M, PRESSURE_LIMIT_BAR
+from svdp_gym.constants import CONTROL_PERIOD_S, END_STOP_TOLERANCE_M, PRESSURE_LIMIT_BAR, RAD_S_TO_RPM
 from svdp_gym.plant.integrator import advance
-from svdp_gym.plant.model import N_STATES, X_POS, X_PP, X_PR, X_VEL, X_W
+from svdp_gym.plant.model import N_STATES, X_POS, X_PP, X_PR, X_SPP, X_VEL, X_W
 from svdp_gym.task.observation import PREVIEW_STEPS, SCALES
 from svdp_gym.task.reward import BAR
 from svdp_gym.vector.random import standard_normal
@@ -297,3 +297,39 @@ def observe_many(indices, state, sensor, episode, episode_float, refs, obs):
     """:func:`observe` for the envs in ``indices`` (after their reset)."""
     for j in range(indices.shape[0]):
         observe(indices[j], state, sensor, episode, episode_float, refs, obs)
+
+
+FLOAT_INFO_KEYS = ("piston_position_m", "piston_velocity_m_s", "reference_position_m", "reference_velocity_m_s",
+                   "p_piston_bar", "p_rod_bar", "servo_speed_rpm", "valve_spool", "cost", "cost_max",
+                   "reward_tracking", "reward_position", "reward_energy", "reward_action_rate", "reward_pressure",
+                   "throttled_power_w", "reference_start_m", "reference_end_m", "reference_peak_speed_m_s",
+                   "reference_duration_s")
+"""The float64 info keys, in the rows of :func:`fill_infos`' ``floats`` (``SvdpEnv``'s info values)."""
+INT_INFO_KEYS = ("action_clipped", "clipped_actions_total", "remaining_periods", "reference_family")
+"""The int64 info keys, in the rows of ``ints``."""
+
+
+@njit(cache=True)
+def fill_infos(state, episode, refs, step_out, clipped, reference_summary, floats, ints):
+    """Every env's per-step info values into the rows of ``floats`` / ``ints`` (the keys above)."""
+    for i in range(state.shape[0]):
+        s = state[i]
+        k = episode[i, E_PERIOD]
+        j = episode[i, E_REF_OFFSET] + k
+        floats[0, i] = s[X_POS]
+        floats[1, i] = s[X_VEL]
+        floats[2, i] = refs[REF_POSITION, j]
+        floats[3, i] = refs[REF_VELOCITY, j]
+        floats[4, i] = s[X_PP] * 1e-5
+        floats[5, i] = s[X_PR] * 1e-5
+        floats[6, i] = s[X_W] * RAD_S_TO_RPM
+        floats[7, i] = s[X_SPP]
+        for c in range(N_STEP_OUT):
+            floats[8 + c, i] = step_out[i, c]
+        for c in range(4):
+            floats[16 + c, i] = reference_summary[i, 1 + c]
+        end = episode[i, E_END]
+        ints[0, i] = clipped[i]
+        ints[1, i] = episode[i, E_CLIPS_TOTAL]
+        ints[2, i] = end - k if end > k else 0
+        ints[3, i] = np.int64(reference_summary[i, 0])
