@@ -11,12 +11,15 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-
-from svdp_gym.task.trajectories import KINDS
+from typing import TYPE_CHECKING
 
 from agents.config import ALGOS, DEFAULT_ALGO, DEFAULT_ENV, ENV_ID_OF, ConfigError, direction_of, parse_kwargs
+from svdp_gym.task.trajectories import KINDS
 
 from .variant_episodes import evaluate_spec
+
+if TYPE_CHECKING:
+    from agents.run_config import RunConfig
 
 PROG = "train.py"
 DESCRIPTION = "Train an RL agent on an SvDP variant and report it with the thesis baselines on the test suite."
@@ -106,7 +109,7 @@ def _episodes_per_case(args: argparse.Namespace) -> int | None:
     return n
 
 
-def _run_config(args: argparse.Namespace, seed: int):
+def _run_config(args: argparse.Namespace, seed: int) -> RunConfig:
     """The resolved configuration of a training run (one seed), from every training option.
 
     The single run and the distributed run both take their configuration from here, so that

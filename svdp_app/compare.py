@@ -13,12 +13,11 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any, Sequence
 
-from svdp_gym.protocol.rollout import evaluate, plot_traces
-from svdp_gym.task.trajectories import KINDS
-
 from agents.config import ENV_ID_OF, ConfigError
 from agents.resolver import resolve_policy
 from agents.store import read_metadata, shipped_agents
+from svdp_gym.protocol.rollout import evaluate, plot_traces
+from svdp_gym.task.trajectories import KINDS
 
 from .suite_run import check_specs, run_policies
 

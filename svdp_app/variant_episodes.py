@@ -13,13 +13,12 @@ from pathlib import Path
 from typing import Any
 
 import baselines
-from svdp_gym.constants import PRESSURE_LIMIT_BAR
-from svdp_gym.protocol.rollout import EvaluationResult, evaluate, format_table, plot_traces
-
 from agents.config import (DEFAULT_ENV, ConfigError, build_env_kwargs, check_baseline, check_env, direction_of,
                            evaluation_kwargs)
 from agents.run_folder import summarise
 from agents.store import load_agent, plain, write_json
+from svdp_gym.constants import PRESSURE_LIMIT_BAR
+from svdp_gym.protocol.rollout import EvaluationResult, evaluate, format_table, plot_traces
 
 METRICS = (
     ("rms_velocity_error_mm_s", "v rms mm/s"),
