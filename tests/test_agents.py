@@ -535,3 +535,11 @@ def test_default_job_beats_the_conservative_baseline_on_the_test_suite(tmp_path)
     assert verdict["vs"]["conservative"]["ratio"]["ci95"][1] < 1.0
     assert not any(f["identical"] for f in verdict["vs"].values())
     assert "agent vs conservative" in proc.stdout
+
+
+def test_the_resolver_string_names_the_one_resolver():
+    """Every suite run passes agents.resolver.RESOLVER; it must load the resolver defined beside it."""
+    from agents.resolver import RESOLVER, resolve_policy
+    from svdp_gym import protocol as bm
+
+    assert bm.load_resolver(RESOLVER) is resolve_policy
