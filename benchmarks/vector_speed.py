@@ -82,7 +82,8 @@ def bytes_per_env(env: SvdpVectorEnv) -> tuple[float, float]:
     """(bytes of the per-env arrays, bytes of the reference table) per env."""
     batch = env.batch
     n = env.num_envs
-    arrays = [value for value in vars(batch).values() if isinstance(value, np.ndarray) and value.shape[:1] == (n,)]
+    values = [v for value in vars(batch).values() for v in (value if isinstance(value, tuple) else (value,))]
+    arrays = [value for value in values if isinstance(value, np.ndarray) and value.shape[:1] == (n,)]
     return sum(a.nbytes for a in arrays) / n, batch.refs.nbytes / n
 
 

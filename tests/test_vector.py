@@ -194,7 +194,7 @@ def test_pcg64_kernel_draws_numpys_normals():
 def _snapshot(env: SvdpVectorEnv) -> list[np.ndarray]:
     b = env.batch
     return [a.copy() for a in (b.state, b.energy, b.episode, b.episode_float, b.sensor_state, b.rng, b.metrics,
-                               b.obs, b.control)]
+                               b.obs, *b.work)]
 
 
 @pytest.mark.parametrize("actions, message", [

@@ -22,8 +22,8 @@ from gymnasium.utils import seeding
 
 from svdp_gym.constants import CONTROL_PERIOD_S, DIRECTION_SIGNS, END_STOP_TOLERANCE_M
 from svdp_gym.env import REFERENCE_FAMILIES
-from svdp_gym.plant.integrator import N_ENERGY, N_IMPLICIT
-from svdp_gym.plant.model import N_ALGEBRAIC, N_INPUTS, N_STATES, compile_model
+from svdp_gym.plant.integrator import N_ENERGY, Workspace
+from svdp_gym.plant.model import N_INPUTS, N_STATES, compile_model
 from svdp_gym.plant.parameters import RandomizationRanges, SvdpParameters
 from svdp_gym.plant.parameters import randomize as randomize_params
 from svdp_gym.plant.simulation import rest_state
@@ -105,14 +105,8 @@ class Batch:
         self.state = np.zeros((n, N_STATES))
         self.energy = np.zeros((n, N_ENERGY))
         self.pv = np.repeat(base.vector[None, :], n, axis=0)
-        self.jac = np.zeros((n, N_IMPLICIT, N_IMPLICIT))
-        self.lu = np.zeros((n, N_IMPLICIT, N_IMPLICIT))
-        self.piv = np.zeros((n, N_IMPLICIT), dtype=np.int64)
-        self.control = np.zeros((n, 4))
-        self.x_cache = np.zeros((n, N_STATES))
-        self.alg_cache = np.zeros((n, N_ALGEBRAIC))
-        self.f_cache = np.zeros((n, N_STATES))
-        self.counters = np.zeros((n, 4), dtype=np.int64)
+        self._fresh_work = Workspace().arrays
+        self.work = tuple(np.repeat(a[None], n, axis=0) for a in self._fresh_work)
         self.u = np.zeros((n, N_INPUTS))
         # episode, sensor, metrics
         self.episode = np.zeros((n, kn.N_EPISODE), dtype=np.int64)
@@ -216,8 +210,8 @@ class Batch:
         x0 = float(traj.position_m[0])
         self.state[i] = rest_state(x0, model)
         self.energy[i] = 0.0
-        self.control[i] = (0.0, -1.0, 1e9, 0.0)  # Workspace.reset
-        self.counters[i] = 0
+        for rows, fresh in zip(self.work, self._fresh_work):  # Workspace.reset
+            rows[i] = fresh
         ep, epf = self.episode[i], self.episode_float[i]
         ep[kn.E_PERIOD] = 0
         ep[kn.E_CLIPS_TOTAL] = 0
@@ -251,9 +245,8 @@ class Batch:
     def step(self, active: np.ndarray, actions: np.ndarray, num_threads: int) -> None:
         """One agent step of the envs in ``active`` (``actions`` validated float64 (N, 2))."""
         args = (active, actions, self.action_repeat, self.substeps, self.state, self.energy, self.pv, self.tables,
-                self.jac, self.lu, self.piv, self.control, self.x_cache, self.alg_cache, self.f_cache, self.counters,
-                self.u, self.episode, self.episode_float, self.refs, self.sensor_state, self.sensor_config, self.rng,
-                self.reward_config, self.metrics, self.energy_window, self.obs, self.rewards, self.terminated,
+                self.work, self.u, self.episode, self.episode_float, self.refs, self.sensor_state, self.sensor_config,
+                self.rng, self.reward_config, self.metrics, self.energy_window, self.obs, self.rewards, self.terminated,
                 self.truncated, self.step_out, self.clipped, self.reasons)
         if num_threads == 1:
             kn.step_serial(*args)

@@ -129,10 +129,9 @@ def _squared_term(weight, value, scale):
 
 
 @njit(cache=True)
-def agent_step(i, actions, action_repeat, substeps, state, energy, pv, tabs, jac, lu, piv, control, x_cache,
-               alg_cache, f_cache, counters, u, episode, episode_float, refs, sensor, sensor_config, rng,
-               reward_config, metrics, energy_window, obs, rewards, terminated, truncated, step_out, clipped,
-               reasons):
+def agent_step(i, actions, action_repeat, substeps, state, energy, pv, tabs, work, u, episode,
+               episode_float, refs, sensor, sensor_config, rng, reward_config, metrics, energy_window, obs, rewards,
+               terminated, truncated, step_out, clipped, reasons):
     """One agent step (``action_repeat`` periods) of env ``i``; ``SvdpEnv.step`` after validation."""
     a0 = actions[i, 0]
     a1 = actions[i, 1]
@@ -146,7 +145,8 @@ def agent_step(i, actions, action_repeat, substeps, state, energy, pv, tabs, jac
     u_i[0] = c0 * episode_float[i, F_SPEED_LIMIT]
     u_i[1] = 0.5 * (c1 + 1.0)
     u_i[2] = 0.0
-    work = (jac[i], lu[i], piv[i], control[i], x_cache[i], alg_cache[i], f_cache[i], counters[i])
+    jac, lu, piv, control, x_cache, alg_cache, f_cache, counters = work  # Workspace.arrays, a row per env
+    work_i = (jac[i], lu[i], piv[i], control[i], x_cache[i], alg_cache[i], f_cache[i], counters[i])
     pv_i = pv[i]
     offset = episode[i, E_REF_OFFSET]
     window_start = episode[i, E_WINDOW_START]
@@ -169,7 +169,7 @@ def agent_step(i, actions, action_repeat, substeps, state, energy, pv, tabs, jac
     m = metrics[i]
     cfg = reward_config
     for _ in range(action_repeat):
-        if not advance(x, u_i, pv_i, tabs, _DT, substeps, e_j, work):
+        if not advance(x, u_i, pv_i, tabs, _DT, substeps, e_j, work_i):
             for q in range(N_STATES):
                 x[q] = last[q]
             if not np.all(np.isfinite(e_j)):
@@ -265,31 +265,27 @@ def agent_step(i, actions, action_repeat, substeps, state, energy, pv, tabs, jac
 
 
 @njit(cache=True)
-def step_serial(active, actions, action_repeat, substeps, state, energy, pv, tabs, jac, lu, piv, control, x_cache,
-                alg_cache, f_cache, counters, u, episode, episode_float, refs, sensor, sensor_config, rng,
-                reward_config, metrics, energy_window, obs, rewards, terminated, truncated, step_out, clipped,
-                reasons):
+def step_serial(active, actions, action_repeat, substeps, state, energy, pv, tabs, work, u, episode,
+                episode_float, refs, sensor, sensor_config, rng, reward_config, metrics, energy_window, obs, rewards,
+                terminated, truncated, step_out, clipped, reasons):
     """:func:`agent_step` for every env with ``active[i]``, on the calling thread."""
     for i in range(active.shape[0]):
         if active[i]:
-            agent_step(i, actions, action_repeat, substeps, state, energy, pv, tabs, jac, lu, piv, control, x_cache,
-                       alg_cache, f_cache, counters, u, episode, episode_float, refs, sensor, sensor_config, rng,
-                       reward_config, metrics, energy_window, obs, rewards, terminated, truncated, step_out, clipped,
-                       reasons)
+            agent_step(i, actions, action_repeat, substeps, state, energy, pv, tabs, work, u, episode, episode_float,
+                       refs, sensor, sensor_config, rng, reward_config, metrics, energy_window, obs, rewards,
+                       terminated, truncated, step_out, clipped, reasons)
 
 
 @njit(cache=True, parallel=True)
-def step_parallel(active, actions, action_repeat, substeps, state, energy, pv, tabs, jac, lu, piv, control,
-                  x_cache, alg_cache, f_cache, counters, u, episode, episode_float, refs, sensor, sensor_config, rng,
-                  reward_config, metrics, energy_window, obs, rewards, terminated, truncated, step_out, clipped,
-                  reasons):
+def step_parallel(active, actions, action_repeat, substeps, state, energy, pv, tabs, work, u, episode,
+                  episode_float, refs, sensor, sensor_config, rng, reward_config, metrics, energy_window, obs, rewards,
+                  terminated, truncated, step_out, clipped, reasons):
     """:func:`step_serial` with the envs spread over numba's threads (each env's arithmetic unchanged)."""
     for i in prange(active.shape[0]):
         if active[i]:
-            agent_step(i, actions, action_repeat, substeps, state, energy, pv, tabs, jac, lu, piv, control, x_cache,
-                       alg_cache, f_cache, counters, u, episode, episode_float, refs, sensor, sensor_config, rng,
-                       reward_config, metrics, energy_window, obs, rewards, terminated, truncated, step_out, clipped,
-                       reasons)
+            agent_step(i, actions, action_repeat, substeps, state, energy, pv, tabs, work, u, episode, episode_float,
+                       refs, sensor, sensor_config, rng, reward_config, metrics, energy_window, obs, rewards,
+                       terminated, truncated, step_out, clipped, reasons)
 
 
 @njit(cache=True)
