@@ -311,13 +311,13 @@ def test_sb3_adapter_matches_dummy_vec_env_over_single_envs():
 
 
 def test_sb3_adapter_attributes_methods_and_wrappers():
-    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+    from stable_baselines3.common.vec_env import VecCheckNan, VecMonitor, VecNormalize
     from svdp_gym.vector.sb3 import SvdpSB3VecEnv, make_sb3_vec_env
     adapter = make_sb3_vec_env(NEGATIVE, num_envs=2, trajectory=NEAR_STOP, randomize=True, action_repeat=20)
     with pytest.raises(ValueError, match="SameStep"):
         SvdpSB3VecEnv(SvdpVectorEnv(2))
     assert adapter.seed(3) == [3, 4]
-    wrapped = VecNormalize(VecMonitor(adapter))
+    wrapped = VecNormalize(VecMonitor(VecCheckNan(adapter, raise_exception=True)))
     obs = wrapped.reset()
     assert obs.shape == (2, 16) and adapter.get_attr("np_random_seed") == [3, 4]
     params = adapter.get_attr("params", indices=[1])
@@ -328,8 +328,9 @@ def test_sb3_adapter_attributes_methods_and_wrappers():
     episodes = []
     for _ in range(40):
         obs, rewards, dones, infos = wrapped.step(np.array([[-1.0, -1.0], [0.0, 0.0]], dtype=np.float32))
-        assert wrapped.observation_space.contains(obs.astype(np.float32)) or np.all(np.isfinite(obs))
-        assert rewards.dtype == np.float32 and dones.dtype == np.bool_
+        raw = wrapped.get_original_obs()
+        assert raw.dtype == np.float32 and adapter.observation_space.contains(raw[0]) and np.all(np.isfinite(obs))
+        assert rewards.dtype == np.float32 and dones.dtype == np.bool_ and len(infos) == 2
         episodes += [info["episode"] for info in infos if "episode" in info]
     assert episodes and all(e["l"] > 0 for e in episodes)
     metrics = adapter.env_method("episode_metrics", indices=[0])
