@@ -9,6 +9,7 @@ added there, without touching the step.
 """
 from __future__ import annotations
 
+from operator import add
 from typing import Any, Sequence
 
 import numpy as np
@@ -22,6 +23,7 @@ REWARD_TERM_KEYS = ("reward_tracking", "reward_position", "reward_energy", "rewa
 _VALVE = ENERGY_NAMES.index("valve_throttled_energy_j")
 _RELIEF = ENERGY_NAMES.index("relief_throttled_energy_j")
 assert (X_POS, X_VEL, X_PP, X_PR) == (0, 1, 2, 3), "EpisodeScore.period unpacks state[:4]"
+_FIRST_TERM, *_OTHER_TERMS = REWARD_TERM_KEYS
 _float = np.float64  # info values: numbers that are also numpy scalars (TorchRL reads their dtype)
 
 NEUTRAL_STEP_INFO = {"cost": _float(0.0), "cost_max": _float(0.0), **{key: _float(0.0) for key in REWARD_TERM_KEYS},
@@ -41,13 +43,14 @@ class EpisodeScore:
     """
 
     __slots__ = ("config", "metrics", "_ref_position", "_ref_velocity", "_window_start", "_window_stop",
-                 "_energy", "_loss_energy_j", "_action_rate", "_sums", "_cost_max", "_power_sum")
+                 "_dt", "_energy", "_loss_energy_j", "_action_rate", "_sums", "_cost_max", "_power_sum")
 
     def __init__(self, config: RewardConfig, reference_position_m: Sequence[float],
                  reference_velocity_m_s: Sequence[float], window: tuple[int, int],
                  dt_s: float = CONTROL_PERIOD_S) -> None:
         self.config = config
         self.metrics = EpisodeMetrics(dt_s)
+        self._dt = dt_s
         self._ref_position = reference_position_m
         self._ref_velocity = reference_velocity_m_s
         self._window_start, self._window_stop = window
@@ -66,17 +69,19 @@ class EpisodeScore:
 
     def period(self, k: int, state: list[float]) -> None:
         """Score period k (1, 2, ...) of the episode, which left the plant in ``state`` (a list)."""
-        position, velocity, p_piston, p_rod = state[:4]
-        velocity_error = self._ref_velocity[k] - velocity
+        position = state[0]
+        p_piston = state[2]
+        p_rod = state[3]
+        velocity_error = self._ref_velocity[k] - state[1]
         position_error = self._ref_position[k] - position
         energy = self._energy
         loss_now = float(energy[_VALVE] + energy[_RELIEF])  # throttled energy since reset
-        throttled_power = (loss_now - self._loss_energy_j) / self.metrics.dt
+        throttled_power = (loss_now - self._loss_energy_j) / self._dt
         self._loss_energy_j = loss_now
         self._power_sum += throttled_power
         values = step_reward(velocity_error, p_piston if p_piston < p_rod else p_rod, self.config, position_error,
                              throttled_power, self._action_rate)
-        self._sums = [total + value for total, value in zip(self._sums, values)]
+        self._sums = list(map(add, self._sums, values))
         cost = values[-1]
         if cost > self._cost_max:
             self._cost_max = cost
@@ -90,13 +95,13 @@ class EpisodeScore:
 
     def end_step(self, periods: int, info: dict[str, Any]) -> float:
         """The step's reward (mean over its ``periods`` of the summed terms); writes the score's info keys."""
-        n = periods if periods > 0 else 1
-        *terms, cost_sum = [total / n for total in self._sums]
-        info["cost"] = _float(cost_sum)
+        n = periods if periods > 1 else 1
+        means = self._sums if n == 1 else [total / n for total in self._sums]  # x / 1 is x: skipped
+        info["cost"] = _float(means[-1])
         info["cost_max"] = _float(self._cost_max)
-        reward = terms[0]
-        info[REWARD_TERM_KEYS[0]] = _float(reward)
-        for key, term in zip(REWARD_TERM_KEYS[1:], terms[1:]):
+        reward = means[0]
+        info[_FIRST_TERM] = _float(reward)
+        for key, term in zip(_OTHER_TERMS, means[1:-1]):
             info[key] = _float(term)
             reward += term
         info["throttled_power_w"] = _float(self._power_sum / n)
