@@ -422,18 +422,19 @@ def test_short_training_run_writes_everything_and_reports(tmp_path):
 
 @pytest.mark.slow
 def test_benchmark_command_writes_the_suite_report(tmp_path):
-    """--benchmark on one validation case: the high-performance set tracks the thesis quintic
-    at 1.12 mm/s against the conservative set's 15.79 (docs/baselines.md): ratio 0.071, bound +-0.005."""
+    """--benchmark on one validation case: the high-performance set tracks the 0.9x quintic stroke
+    at 0.91 mm/s against the conservative set's 13.11 (measured with svdp_app.training_speed.measure.
+    suite_ratio on the same case, see tests/test_training_speed.py): ratio 0.070, bound +-0.005."""
     import train
 
     out = tmp_path / "b"
     assert train.main(["--benchmark", "high_performance", "--suite", "validation", "--seeds", "1", "--suite-cases",
-                       "positive/thesis_quintic/nominal", "--out", str(out), "--workers", "1",
+                       "positive/quintic_0.9x/nominal", "--out", str(out), "--workers", "1",
                        "--no-progress-bar"]) == 0
     report = json.loads((out / "benchmark.json").read_text())
     assert report["suite"] == "validation" and set(report["policies"]) == {"conservative", "high_performance"}
     ratio = report["policies"]["high_performance"]["aggregate"]["rms_velocity_error_ratio_geomean"]["mean"]
-    assert ratio == pytest.approx(1.12 / 15.79, abs=0.005)
+    assert ratio == pytest.approx(0.914 / 13.106, abs=0.005)
     assert (out / "benchmark.md").is_file() and (out / "benchmark.png").is_file()
 
 
