@@ -141,6 +141,8 @@ class SvdpEnv(gym.Env):
 
     # Class value for action_repeat = 1; __init__ sets each instance's real-time rate.
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 1.0 / CONTROL_PERIOD_S}
+    # The plant seam (svdp_gym.valve_cylinder_env): state entries of obs[4], servo_speed_rpm, valve_spool
+    _drive_entry, _drive_scale, _drive_to_rpm, _spool_entry = pl.X_W, obs_layout.SCALES[4], RAD_S_TO_RPM, pl.X_SPP
 
     def __init__(self, direction: str = "positive", trajectory: Any = "quintic", start: str | None = None,
                  sensor_noise: bool | SensorConfig | None = None, randomize: bool | RandomizationRanges = False,
@@ -161,7 +163,7 @@ class SvdpEnv(gym.Env):
         self.reward_config = checked.reward
         self.render_mode = checked.render_mode
 
-        self.plant = pl.SvdpPlant(self.base_params, substeps=substeps)
+        self.plant = self._make_plant(self.base_params, substeps)
         self.sensor = PositionSensor(self.sensor_config)
         # Ideal sensors (no noise, true velocity) have no state: the step skips them.
         self._ideal_sensor = (self.sensor_config.position_noise_std_m == 0.0
@@ -170,7 +172,7 @@ class SvdpEnv(gym.Env):
         self.observation_space = spaces.Box(-_OBS_BOUND, _OBS_BOUND, shape=(obs_layout.SIZE,), dtype=np.float32)
 
         self._set_trajectory(checked.trajectory)
-        self._inv_scales = tuple((1.0 / obs_layout.SCALES).tolist())
+        self._inv_scales = tuple((1.0 / np.r_[obs_layout.SCALES[:4], self._drive_scale, obs_layout.SCALES[5:]]).tolist())
         self._speed_limit = self.base_params.servo_speed_limit_rad_s
         self._stop_low = END_STOP_TOLERANCE_M
         self._stop_high = self.base_params.stroke_m - END_STOP_TOLERANCE_M
@@ -180,6 +182,8 @@ class SvdpEnv(gym.Env):
         self._score = EpisodeScore(self.reward_config, self._ref_position, self._ref_velocity, self._window)
         self._clip_count = 0
         self._history: list[tuple[float, ...]] = []
+        self._renderer = None  # made on the first frame, kept: it draws only the new rows
+        self._human_window: HumanWindow | None = None
         self._shown_k = 0
         self._done = True
 
@@ -241,8 +245,7 @@ class SvdpEnv(gym.Env):
         c1 = -1.0 if a1 < -1.0 else (1.0 if a1 > 1.0 else a1)
         clipped = (c0 != a0) + (c1 != a1)
         self._clip_count += clipped
-        servo_ref = c0 * self._speed_limit
-        spool = 0.5 * (c1 + 1.0)
+        servo_ref, spool = self._plant_inputs(c0, c1)
         plant = self.plant
         state = plant.state
         advance = plant.advance_period
@@ -310,13 +313,18 @@ class SvdpEnv(gym.Env):
         return self._frame()
 
     def close(self) -> None:
-        window = getattr(self, "_human_window", None)
-        if window is not None:
-            window.close()
+        if self._human_window is not None:
+            self._human_window.close()
             self._human_window = None
         super().close()
 
     # ------------------------------------------------------------------ helpers
+    def _make_plant(self, params: SvdpParameters, substeps: int) -> pl.SvdpPlant:
+        return pl.SvdpPlant(params, substeps=substeps)
+
+    def _plant_inputs(self, c0: float, c1: float) -> tuple[float, float]:  # servo speed, spool fraction
+        return c0 * self._speed_limit, 0.5 * (c1 + 1.0)
+
     def _set_trajectory(self, traj: Trajectory) -> None:
         self.trajectory = traj
         self._episode_periods = len(traj) if traj.direction == 0 else traj.evaluation_window[1]
@@ -344,8 +352,8 @@ class SvdpEnv(gym.Env):
             "reference_velocity_m_s": _float(self._ref_velocity[k]),
             "p_piston_bar": _float(s[pl.X_PP] * 1e-5),
             "p_rod_bar": _float(s[pl.X_PR] * 1e-5),
-            "servo_speed_rpm": _float(s[pl.X_W] * RAD_S_TO_RPM),
-            "valve_spool": _float(s[pl.X_SPP]),
+            "servo_speed_rpm": _float(s[self._drive_entry] * self._drive_to_rpm),
+            "valve_spool": _float(s[self._spool_entry]),
         }
 
     def _restore(self, state: list[float], energy: list[float]) -> None:
@@ -362,7 +370,7 @@ class SvdpEnv(gym.Env):
         p1, p2, p3, p4 = obs_layout.PREVIEW_STEPS
         a0, a1 = self._previous_action
         return np.array((
-            measured_x * i[0], measured_v * i[1], s[pl.X_PP] * i[2], s[pl.X_PR] * i[3], s[pl.X_W] * i[4],
+            measured_x * i[0], measured_v * i[1], s[pl.X_PP] * i[2], s[pl.X_PR] * i[3], s[self._drive_entry] * i[4],
             ref_x * i[5], ref_vel * i[6], self._ref_acceleration[k] * i[7],
             ref_v[k + p1] * i[8], ref_v[k + p2] * i[9], ref_v[k + p3] * i[10], ref_v[k + p4] * i[11],
             (ref_vel - measured_v) * i[12], (ref_x - measured_x) * i[13], a0, a1,
@@ -370,14 +378,15 @@ class SvdpEnv(gym.Env):
 
     def _record(self, s: list[float], k: int) -> None:
         self._history.append((k * CONTROL_PERIOD_S, s[pl.X_POS], self._ref_position[k], s[pl.X_VEL],
-                              self._ref_velocity[k], s[pl.X_PP], s[pl.X_PR], s[pl.X_W], s[pl.X_SPP]))
+                              self._ref_velocity[k], s[pl.X_PP], s[pl.X_PR],
+                              s[self._drive_entry] if self._drive_to_rpm else 0.0, s[self._spool_entry]))
         if self.render_mode == "human" and (k == 0 or self._done or k - self._shown_k >= HUMAN_FRAME_PERIODS):
             self._show()
 
     def _frame(self) -> np.ndarray:
         from svdp_gym.task.rendering import TraceRenderer, plot_ranges
         limit = self.reward_config.pressure_limit_bar
-        renderer = getattr(self, "_renderer", None)  # made on the first frame, kept: it draws only new rows
+        renderer = self._renderer
         if renderer is None or renderer.pressure_limit_bar != limit:
             renderer = self._renderer = TraceRenderer(limit)
         ranges = plot_ranges(self._episode_periods * CONTROL_PERIOD_S, self.trajectory.velocity_m_s, limit,
@@ -385,7 +394,7 @@ class SvdpEnv(gym.Env):
         return renderer.render(self._history, ranges)
 
     def _show(self) -> None:
-        if getattr(self, "_human_window", None) is None:
+        if self._human_window is None:
             self._human_window = HumanWindow()
         self._shown_k = self._k
         self._human_window.show(self._frame())
