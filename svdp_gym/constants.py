@@ -37,6 +37,13 @@ ENV_IDS = {
 ENV_ID_OF = {direction: env_id for env_id, direction in ENV_IDS.items()}
 """Motion direction -> registered env id."""
 
+VALVE_CYLINDER_ENV_IDS = {
+    "svdp_gym/ValveCylinder-Positive-v0": "positive",
+    "svdp_gym/ValveCylinder-Negative-v0": "negative",
+    "svdp_gym/ValveCylinder-Full-v0": "full",
+}
+"""Registered id -> motion direction of the valve-cylinder reference plant (same task, docs/energy.md)."""
+
 END_STOP_TOLERANCE_M = 1e-4
 """The piston is at an end stop within 0.1 mm of 0 or L_c: the env ends the episode there, and a
 reference must stay farther from the stops. The stops are stiff springs
