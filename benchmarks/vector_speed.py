@@ -108,7 +108,7 @@ def main() -> None:
             sync = None if args.no_sync else gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="sync",
                                                           action_repeat=repeat)
             pendulum = gym.make_vec("Pendulum-v1", num_envs=n, vectorization_mode="sync")
-            pendulum_actions = np.random.default_rng(0).uniform(-2.0, 2.0, size=(max(20000 // n, 20), n, 1))
+            pendulum_actions = np.random.default_rng(0).uniform(-2.0, 2.0, size=(max(args.periods // n, 20), n, 1))
             pendulum_actions = pendulum_actions.astype(np.float32)
             for kind in ("random", "smooth"):
                 actions = actions_for(kind, steps, n, repeat)

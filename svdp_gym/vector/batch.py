@@ -31,7 +31,7 @@ from svdp_gym.task import observation as obs_layout
 from svdp_gym.task.references import draw as draw_reference
 from svdp_gym.task.reward import EpisodeMetrics, RewardConfig
 from svdp_gym.task.sensors import PositionSensor, SensorConfig
-from svdp_gym.task.trajectories import Trajectory
+from svdp_gym.task.trajectory import Trajectory
 from svdp_gym.vector import kernel as kn
 from svdp_gym.vector.random import STATE_WORDS, load, store
 
