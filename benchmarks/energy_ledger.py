@@ -1,7 +1,9 @@
 """The plant's energy ledger over env episodes: where the pumps' hydraulic energy goes.
 
 Each SvDP id is run once with a feed-forward policy (servo at the ideal pump speed for the
-reference velocity, A_p v / D_p; the piston-side valve at a fixed action) and the ledger of
+reference velocity, A_p v / D_p; the piston-side valve at a fixed action), and once with
+uniformly random actions (``action_space.sample()``, seeded: what an untrained agent sends,
+the hardest case for the integrator), and the ledger of
 ``info["episode_metrics"]`` (the evaluation window) is printed in J and as a share of the pump
 hydraulic energy, with the residuals of its two balances (svdp_gym.plant.integrator.ENERGY_NAMES):
 
@@ -9,7 +11,7 @@ hydraulic energy, with the residuals of its two balances (svdp_gym.plant.integra
                      + compression + piston work
     piston work    = friction + end stop + potential + kinetic
 
-    python benchmarks/energy_ledger.py [--valve-action -1.0 -0.4]
+    python benchmarks/energy_ledger.py [--valve-action -1.0 -0.4] [--random-seeds 0]
 """
 from __future__ import annotations
 
@@ -41,11 +43,18 @@ def feed_forward(env: gym.Env, valve_action: float):
     return policy
 
 
-def episode_ledger(env_id: str, valve_action: float, seed: int = 0) -> dict[str, float]:
-    """The ledger of one episode's evaluation window, under the plant's names (J)."""
+def random_actions(env: gym.Env, seed: int):
+    """Uniformly random actions from the env's action space, seeded."""
+    env.action_space.seed(seed)
+    return lambda obs: env.action_space.sample()
+
+
+def episode_ledger(env_id: str, valve_action: float | None, seed: int = 0) -> dict[str, float]:
+    """The ledger of one episode's evaluation window, under the plant's names (J); random
+    actions for ``valve_action`` None."""
     env = gym.make(env_id)
     obs, _ = env.reset(seed=seed)
-    policy = feed_forward(env, valve_action)
+    policy = random_actions(env, seed) if valve_action is None else feed_forward(env, valve_action)
     done = False
     while not done:
         obs, _, terminated, truncated, info = env.step(policy(obs))
@@ -59,14 +68,18 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--valve-action", type=float, nargs="*", default=[-1.0, -0.4],
                         help="valve actions (-1 closed) to run each id with")
+    parser.add_argument("--random-seeds", type=int, nargs="*", default=[0],
+                        help="seeds of the runs with uniformly random actions")
     args = parser.parse_args()
     for env_id in svdp_gym.ENV_IDS:
-        for valve in args.valve_action:
-            ledger = episode_ledger(env_id, valve)
+        runs = [(f"valve action {valve:+.1f}", valve, 0) for valve in args.valve_action]
+        runs += [(f"random actions, seed {seed}", None, seed) for seed in args.random_seeds]
+        for label, valve, seed in runs:
+            ledger = episode_ledger(env_id, valve, seed)
             pump = ledger["pump_hydraulic_energy_j"]
             hydraulic = pump - sum(ledger[k] for k in HYDRAULIC_SINKS)
             mechanical = ledger["piston_work_j"] - sum(ledger[k] for k in MECHANICAL_SINKS)
-            print(f"{env_id}, valve action {valve:+.1f}: pump hydraulic energy {pump:.1f} J; residuals "
+            print(f"{env_id}, {label}: pump hydraulic energy {pump:.1f} J; residuals "
                   f"{hydraulic / pump:+.1e} (hydraulic), {mechanical / pump:+.1e} (mechanical) of it")
             for name in HYDRAULIC_SINKS + MECHANICAL_SINKS:
                 indent = "      " if name in MECHANICAL_SINKS else "    "

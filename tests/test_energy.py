@@ -74,6 +74,10 @@ RUNS = {
     "tank_at_2_bar": (0.375, bang_bang(5, True, 2, 1.0), dataclasses.replace(P, tank_pressure_pa=2e5)),
     "mass_derivative_term": (0.75, segments_inputs([(0.3, (-2250 * RPM, 0, 0)), (0.05, (0, 0, 0))]),
                              dataclasses.replace(P, mass_derivative_term=1.0)),
+    # what a random agent sends: new uniformly random servo and valve references every period
+    "uniform_random_1ms": (0.1, np.column_stack([np.random.default_rng(3).uniform(-W_MAX, W_MAX, 2000),
+                                                 np.random.default_rng(4).uniform(0.0, 1.0, 2000), np.zeros(2000)]),
+                           P),
 }
 
 
@@ -90,17 +94,19 @@ def run_plant(name):
 
 @pytest.mark.parametrize("name", list(RUNS))
 def test_ledger_closes(name):
-    # Measured residual of the hydraulic ledger / pump energy: b4_case1 1.1e-6, bang_bang_5ms_valve
-    # 5.9e-5, bang_bang_1ms 3.9e-4 (the pumps deliver only 173 J in that second, most of it
-    # shuttling in and out of compression), top_stop_relief -5.1e-7, rod_valve_and_relief 2.3e-7,
-    # tank_at_2_bar -8.2e-5, mass_derivative_term -3.7e-7; the mechanical one / its gross terms
-    # 1.4e-5 at most. The residual is the integration error. Bound 0.1 %.
+    # The compression energy is integrated by the same quadrature as the power flows, from the
+    # stages where the hydraulic balance holds exactly, so that ledger closes to rounding:
+    # measured |residual| / pump energy 1e-14 at most (8.4e-15, bang_bang_5ms_valve). With the
+    # compression energy as trapezoids over the steps it was the integration error: up to
+    # 3.9e-4 here and 1.2e-3 over env episodes with random actions. Bound 1e-9. The mechanical
+    # ledger / its gross terms, still the integration error of the potential and kinetic
+    # trapezoids: 1.7e-5 at most (uniform_random_1ms). Bound 0.1 %.
     plant, _ = run_plant(name)
     energy = dict(zip(pl.ENERGY_NAMES, plant.energy_j.tolist()))
     hydraulic, mechanical = residuals(energy)
     pump = energy["pump_hydraulic_energy_j"]
     assert pump > 50.0  # every run does real work
-    assert abs(hydraulic) < 1e-3 * pump, (hydraulic, energy)
+    assert abs(hydraulic) < 1e-9 * pump, (hydraulic, energy)
     gross = abs(energy["piston_work_j"]) + sum(abs(energy[k]) for k in MECHANICAL_SINKS)
     assert abs(mechanical) < 1e-3 * gross, (mechanical, energy)
     for key in LOSSES:
@@ -218,3 +224,25 @@ def test_episode_metrics_report_the_whole_ledger(env_id, valve):
     # The terms the metrics used to leave out are a fifth to a third of the pump energy here.
     missing = metrics["spring_check_valve_energy_j"] + metrics["suction_valve_energy_j"] + metrics["leakage_energy_j"]
     assert 0.1 * pump < missing < 0.5 * pump
+
+
+@pytest.mark.parametrize("env_id", list(svdp_gym.ENV_IDS))
+def test_ledger_closes_under_random_actions(env_id):
+    # What an untrained agent sends, the hardest inputs for the integrator. Measured over the
+    # evaluation window (seed 0): hydraulic residual 4.6e-15 / 1.6e-15 / 3.3e-15 of the pump
+    # energy (261.5 / 182.7 / 589.3 J; 1.2e-3 / 9.6e-4 / 1.2e-3 with the compression energy as
+    # trapezoids), mechanical 3.2e-6 / 4.5e-6 / 4.2e-6. Bounds 1e-9 and 0.1 %.
+    env = gym.make(env_id)
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    terminated = truncated = False
+    while not (terminated or truncated):
+        _, _, terminated, truncated, info = env.step(env.action_space.sample())
+    env.close()
+    metrics = info["episode_metrics"]
+    energy = {"pump_hydraulic_energy_j": metrics["hydraulic_energy_j"], **{k: metrics[k] for k in pl.ENERGY_NAMES[1:]}}
+    hydraulic, mechanical = residuals(energy)
+    pump = energy["pump_hydraulic_energy_j"]
+    assert pump > 100.0
+    assert abs(hydraulic) < 1e-9 * pump
+    assert abs(mechanical) < 1e-3 * pump

@@ -827,3 +827,23 @@ def test_packed_vector_follows_the_declaration():
             grid = getattr(tables, entry.source)
             expected = grid[0] if entry.kind == "grid_start" else grid[1] - grid[0]
             assert value == pytest.approx(expected, rel=1e-9), entry.name
+
+
+def test_structured_w_solve_matches_the_dense_solve():
+    # W = I - gamma h J on the Jacobian's pattern: the leaves-to-root elimination of
+    # jacobian.w_factor_inplace must solve it like numpy's dense solver, and hand over to the
+    # pivoted LU where a structured pivot would be small.
+    from svdp_gym.plant import jacobian as jm
+    rng = np.random.default_rng(7)
+    took = {True: 0, False: 0}
+    for _ in range(300):
+        jac = np.where(jm.JACOBIAN_SPARSITY, rng.normal(0.0, 1.0, (10, 10)) * 10.0 ** rng.uniform(-2, 6, (10, 10)), 0.0)
+        w = np.eye(10) - 0.4 * 1e-4 * jac
+        factors, piv = w.copy(), np.zeros(10, dtype=np.int64)
+        assert jm.w_factor_inplace(factors, piv)
+        took[bool(piv[0] == jm.STRUCTURED)] += 1
+        b = rng.normal(size=10)
+        z = b.copy()
+        jm.w_solve_inplace(factors, piv, z)
+        np.testing.assert_allclose(w @ z, b, rtol=0.0, atol=1e-12 * (np.abs(w).max() * np.abs(z).max() + 1.0))
+    assert took[True] > 50 and took[False] > 50  # both paths are exercised

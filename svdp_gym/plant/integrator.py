@@ -19,10 +19,11 @@ solution for error control; one LU factorisation per step length.
   one step; a check valve opening inside a step, or the spring check valve's lagged flow
   overshooting it (eq. 2.14), is resolved with steps down to some 10 microseconds. The
   proposed step length carries over to the next period.
-- **Energy.** The power flows of :func:`svdp_gym.plant.model.power_into` are quadrature states of the
-  same W-method (their Jacobian rows left zero), so they are integrated to third order along
-  the accepted steps; the stored energies are summed over the state changes the steps
-  produce (:data:`ENERGY_NAMES`).
+- **Energy.** The power flows and the compression power of
+  :func:`svdp_gym.plant.model.quadrature_into` are quadrature states of the same W-method (their
+  Jacobian rows left zero), so they are integrated to third order along the accepted steps and
+  the hydraulic balance, which holds at every stage, closes to rounding; the potential and
+  kinetic energies are summed over the state changes the steps produce (:data:`ENERGY_NAMES`).
 
 The kernels take the packed model (``pv``, ``tabs`` of :class:`svdp_gym.plant.model.PlantModel`) and
 a :class:`Workspace` (Jacobian, factorisation, step length, and the right-hand side at the
@@ -37,8 +38,8 @@ from numba import njit
 
 from svdp_gym.constants import CONTROL_PERIOD_S
 from svdp_gym.plant.model import (
-    N_ALGEBRAIC, N_POWER, N_STATES, N_STORAGE, P_MDT, P_PATM, X_POS, X_PP, X_PRP, X_VEL, power_into, rhs_into,
-    storage_into,
+    N_ALGEBRAIC, N_POWER, N_QUADRATURE, N_STATES, N_STORAGE, P_MDT, P_PATM, X_POS, X_PP, X_PRP, X_VEL,
+    quadrature_into, rhs_into, storage_into,
 )
 from svdp_gym.plant.jacobian import (  # noqa: F401 (re-exported)
     IMPLICIT_STATES, JACOBIAN_COLOURS, JACOBIAN_SPARSITY, N_IMPLICIT, jacobian_into,
@@ -92,10 +93,12 @@ ENERGY_NAMES = (
 """The energy ledger (J), running integrals since the plant's reset.
 
 Entries 0-10 integrate :data:`svdp_gym.plant.model.POWER_NAMES` over time (see there for the sign of
-each); 11-13 are summed over the state changes of the accepted steps (trapezoids in the state):
+each), 11 the compression power by the same quadrature; 12-13 are summed over the state
+changes of the accepted steps (trapezoids in the state):
 
 - ``compression_energy_j``: sum over the four volumes of int p V / beta(p) dp, the pressure
-  energy stored in the fluid (> 0 while the pressures rise);
+  energy stored in the fluid (> 0 while the pressures rise), integrated as int p V / beta
+  dp/dt dt at the stages, so that the hydraulic balance closes to rounding;
 - ``potential_energy_j``: int F_g dx, the load's potential energy (F_g > 0 against extension);
 - ``kinetic_energy_j``: int M_eq(x) v dv, the work spent accelerating the equivalent mass (eq.
   2.1 leaves out the term of a position-dependent mass, section 2.1.7), plus int 1/2 v^2 dM_eq
@@ -103,7 +106,7 @@ each); 11-13 are summed over the state changes of the accepted steps (trapezoids
 
 The ledger closes: pump hydraulic = valve + relief + spring check + check + suction + leakage
 + tank return + compression + piston work, and piston work = friction + end stop + potential
-+ kinetic; the residual is the integrator's error (tests/test_plant.py bounds it)."""
++ kinetic; the second's residual is the integrator's error (tests/test_energy.py bounds both)."""
 N_ENERGY = len(ENERGY_NAMES)
 _COMPRESSION = ENERGY_NAMES.index("compression_energy_j")
 _POTENTIAL = ENERGY_NAMES.index("potential_energy_j")
@@ -112,12 +115,8 @@ _KINETIC = ENERGY_NAMES.index("kinetic_energy_j")
 
 @njit(cache=True)
 def _add_stored_energy(x0, x1, storage0, storage1, mass_derivative_term, energy):
-    """Trapezoids in the state of the stored energies between ``x0`` and ``x1`` (the kinetic one
-    exact for ``mass_derivative_term`` = 1)."""
-    compression = 0.0
-    for k in range(4):
-        compression += 0.5 * (storage0[k] + storage1[k]) * (x1[X_PP + k] - x0[X_PP + k])
-    energy[_COMPRESSION] += compression
+    """Trapezoids in the state of the potential and kinetic energies between ``x0`` and ``x1``
+    (the kinetic one exact for ``mass_derivative_term`` = 1)."""
     energy[_POTENTIAL] += 0.5 * (storage0[5] + storage1[5]) * (x1[X_POS] - x0[X_POS])
     v0 = x0[X_VEL]
     v1 = x1[X_VEL]
@@ -132,6 +131,13 @@ def advance(x, u, pv, tabs, duration, substeps, energy, work):
 
     ``work`` is :attr:`Workspace.arrays`. Returns False if the state stopped being finite
     (``x`` then holds the last finite step, partly advanced)."""
+    return advance_within(x, u, pv, tabs, duration, substeps, energy, work, 1.0)
+
+
+@njit(cache=True)
+def advance_within(x, u, pv, tabs, duration, substeps, energy, work, tolerance_scale):
+    """:func:`advance` with the error bounds scaled by ``tolerance_scale`` (1: the plant's;
+    0.01 makes the reference runs of benchmarks/switching_accuracy.py)."""
     jac, lu, piv, control, x_cache, alg_cache, f_cache, counters = work
     alg = np.empty(N_ALGEBRAIC)
     f0 = np.empty(N_STATES)
@@ -140,10 +146,10 @@ def advance(x, u, pv, tabs, duration, substeps, energy, work):
     x_new = np.empty(N_STATES)
     x_old = np.empty(N_STATES)
     stages = np.empty((N_STAGES, N_IMPLICIT))
-    power_stages = np.empty((N_STAGES, N_POWER))
-    power0 = np.empty(N_POWER)
-    power = np.empty(N_POWER)
-    step_energy = np.empty(N_POWER)
+    power_stages = np.empty((N_STAGES, N_QUADRATURE))
+    power0 = np.empty(N_QUADRATURE)
+    power = np.empty(N_QUADRATURE)
+    step_energy = np.empty(N_QUADRATURE)
     storage0 = np.empty(N_STORAGE)
     storage1 = np.empty(N_STORAGE)
     vacuum = -pv[P_PATM]
@@ -166,7 +172,7 @@ def advance(x, u, pv, tabs, duration, substeps, energy, work):
             f0[k] = f_cache[k]
     else:
         rhs_into(x, u, pv, tabs, alg, f0)
-    power_into(x, alg, pv, power0)
+    quadrature_into(x, alg, f0, pv, power0)
     storage_into(x, alg, pv, storage0)
 
     t = 0.0
@@ -188,7 +194,7 @@ def advance(x, u, pv, tabs, duration, substeps, energy, work):
             factored_h = h
             counters[3] += 1
         error = ros34pw2_step(x, u, pv, tabs, h, lu, piv, f0, power0, alg, stages, power_stages, xt, fj, power,
-                      x_new, step_energy)
+                              x_new, step_energy, tolerance_scale)
         if error >= 0.0:
             for k in range(X_PP, X_PRP + 1):
                 if x_new[k] < vacuum:  # below absolute vacuum: not a solution of the model
@@ -206,10 +212,11 @@ def advance(x, u, pv, tabs, duration, substeps, energy, work):
             x[k] = x_new[k]
         for q in range(N_POWER):
             energy[q] += step_energy[q]
+        energy[_COMPRESSION] += step_energy[N_POWER]
         t += h
         age += 1.0
         rhs_into(x, u, pv, tabs, alg, f0)
-        power_into(x, alg, pv, power0)
+        quadrature_into(x, alg, f0, pv, power0)
         storage_into(x, alg, pv, storage1)
         _add_stored_energy(x_old, x, storage0, storage1, pv[P_MDT], energy)
         for k in range(N_STORAGE):
@@ -233,11 +240,11 @@ def advance(x, u, pv, tabs, duration, substeps, energy, work):
 
 
 @njit(cache=True)
-def run_open_loop(x, inputs, pv, tabs, substeps, energy, work, record):
+def run_open_loop(x, inputs, pv, tabs, substeps, energy, work, record, tolerance_scale=1.0):
     """Apply one row of ``inputs`` per 1 ms period; write the state after each into ``record``.
     Returns the number of finite periods."""
     for k in range(inputs.shape[0]):
-        if not advance(x, inputs[k], pv, tabs, CONTROL_PERIOD_S, substeps, energy, work):
+        if not advance_within(x, inputs[k], pv, tabs, CONTROL_PERIOD_S, substeps, energy, work, tolerance_scale):
             return k
         record[k, :] = x
     return inputs.shape[0]

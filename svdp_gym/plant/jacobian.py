@@ -51,6 +51,12 @@ def _colour(pattern: np.ndarray) -> np.ndarray:
     return colours
 
 
+_AT = {int(state): k for k, state in enumerate(IMPLICIT_STATES)}
+I_POS, I_VEL, I_PP, I_PR, I_PPP, I_PRP, I_QP1, I_QR1, I_QP4, I_QR4 = (
+    _AT[X_POS], _AT[X_VEL], _AT[X_PP], _AT[X_PR], _AT[X_PPP], _AT[X_PRP], _AT[X_QP1], _AT[X_QR1], _AT[X_QP4],
+    _AT[X_QR4])
+"""Where each state sits among :data:`IMPLICIT_STATES` (the rows and columns of W)."""
+
 JACOBIAN_SPARSITY = _sparsity()
 """Structural non-zeros of d f / d x over :data:`IMPLICIT_STATES` (rows, columns in that order)."""
 JACOBIAN_COLOURS = _colour(JACOBIAN_SPARSITY)
@@ -131,3 +137,84 @@ def lu_factor_inplace(a, piv):
                 for j in range(k + 1, n):
                     a[i, j] -= f * a[k, j]
     return True
+
+
+STRUCTURED = -1
+"""``piv[0]`` after :func:`w_factor_inplace` took the structured elimination."""
+_SMALLEST_PIVOT = 0.1
+"""A structured pivot below this (they are >= 1 where the check valves and pumps act as
+conductances) falls back to the pivoted dense LU."""
+
+
+@njit(cache=True)
+def w_factor_inplace(a, piv):
+    """Factorise W = I - gamma h J (pattern :data:`JACOBIAN_SPARSITY` plus the diagonal) in place.
+
+    The pattern is a tree with the piston at its root: each lagged flow hangs on its volume,
+    each pump-side volume on its chamber, both chambers on the piston. Eliminating from the
+    leaves to the root (Schur complements on the diagonal, no fill) costs some 30 operations
+    instead of the dense LU's 400; the pivots are >= 1 where the valves and pumps act as
+    conductances (an M-matrix). If a pivot comes out small, the dense LU with partial
+    pivoting takes over. False if W is singular. :func:`w_solve_inplace` solves with it."""
+    d_qp4 = a[I_QP4, I_QP4]
+    d_qr4 = a[I_QR4, I_QR4]
+    d_qp1 = a[I_QP1, I_QP1]
+    d_qr1 = a[I_QR1, I_QR1]
+    d_ppp = a[I_PPP, I_PPP] - a[I_PPP, I_QP4] * a[I_QP4, I_PPP] / d_qp4
+    d_prp = a[I_PRP, I_PRP] - a[I_PRP, I_QR4] * a[I_QR4, I_PRP] / d_qr4
+    d_pp = a[I_PP, I_PP] - a[I_PP, I_PPP] * a[I_PPP, I_PP] / d_ppp - a[I_PP, I_QP1] * a[I_QP1, I_PP] / d_qp1
+    d_pr = a[I_PR, I_PR] - a[I_PR, I_PRP] * a[I_PRP, I_PR] / d_prp - a[I_PR, I_QR1] * a[I_QR1, I_PR] / d_qr1
+    a10 = a[I_VEL, I_POS] - a[I_VEL, I_PP] * a[I_PP, I_POS] / d_pp - a[I_VEL, I_PR] * a[I_PR, I_POS] / d_pr
+    a11 = a[I_VEL, I_VEL] - a[I_VEL, I_PP] * a[I_PP, I_VEL] / d_pp - a[I_VEL, I_PR] * a[I_PR, I_VEL] / d_pr
+    a00 = a[I_POS, I_POS]
+    a01 = a[I_POS, I_VEL]
+    det = a00 * a11 - a01 * a10
+    smallest = min(d_qp4, d_qr4, d_qp1, d_qr1, d_ppp, d_prp, d_pp, d_pr)
+    if not (smallest > _SMALLEST_PIVOT and abs(det) > 1e-6 * (abs(a00 * a11) + abs(a01 * a10))):
+        return lu_factor_inplace(a, piv)
+    a[I_QP4, I_QP4] = d_qp4
+    a[I_QR4, I_QR4] = d_qr4
+    a[I_QP1, I_QP1] = d_qp1
+    a[I_QR1, I_QR1] = d_qr1
+    a[I_PPP, I_PPP] = d_ppp
+    a[I_PRP, I_PRP] = d_prp
+    a[I_PP, I_PP] = d_pp
+    a[I_PR, I_PR] = d_pr
+    a[I_VEL, I_POS] = a10
+    a[I_VEL, I_VEL] = a11
+    piv[0] = STRUCTURED
+    return True
+
+
+@njit(cache=True)
+def w_solve_inplace(a, piv, b):
+    """Solve W z = b in place with the factors of :func:`w_factor_inplace`."""
+    if piv[0] != STRUCTURED:
+        lu_solve_inplace(a, piv, b)
+        return
+    b_ppp = b[I_PPP] - a[I_PPP, I_QP4] * b[I_QP4] / a[I_QP4, I_QP4]
+    b_prp = b[I_PRP] - a[I_PRP, I_QR4] * b[I_QR4] / a[I_QR4, I_QR4]
+    b_pp = b[I_PP] - a[I_PP, I_PPP] * b_ppp / a[I_PPP, I_PPP] - a[I_PP, I_QP1] * b[I_QP1] / a[I_QP1, I_QP1]
+    b_pr = b[I_PR] - a[I_PR, I_PRP] * b_prp / a[I_PRP, I_PRP] - a[I_PR, I_QR1] * b[I_QR1] / a[I_QR1, I_QR1]
+    b_vel = b[I_VEL] - a[I_VEL, I_PP] * b_pp / a[I_PP, I_PP] - a[I_VEL, I_PR] * b_pr / a[I_PR, I_PR]
+    a00 = a[I_POS, I_POS]
+    a01 = a[I_POS, I_VEL]
+    a10 = a[I_VEL, I_POS]
+    a11 = a[I_VEL, I_VEL]
+    det = a00 * a11 - a01 * a10
+    position = (b[I_POS] * a11 - a01 * b_vel) / det
+    velocity = (a00 * b_vel - a10 * b[I_POS]) / det
+    p_p = (b_pp - a[I_PP, I_POS] * position - a[I_PP, I_VEL] * velocity) / a[I_PP, I_PP]
+    p_r = (b_pr - a[I_PR, I_POS] * position - a[I_PR, I_VEL] * velocity) / a[I_PR, I_PR]
+    p_pp = (b_ppp - a[I_PPP, I_PP] * p_p) / a[I_PPP, I_PPP]
+    p_rp = (b_prp - a[I_PRP, I_PR] * p_r) / a[I_PRP, I_PRP]
+    b[I_QP1] = (b[I_QP1] - a[I_QP1, I_PP] * p_p) / a[I_QP1, I_QP1]
+    b[I_QR1] = (b[I_QR1] - a[I_QR1, I_PR] * p_r) / a[I_QR1, I_QR1]
+    b[I_QP4] = (b[I_QP4] - a[I_QP4, I_PPP] * p_pp) / a[I_QP4, I_QP4]
+    b[I_QR4] = (b[I_QR4] - a[I_QR4, I_PRP] * p_rp) / a[I_QR4, I_QR4]
+    b[I_POS] = position
+    b[I_VEL] = velocity
+    b[I_PP] = p_p
+    b[I_PR] = p_r
+    b[I_PPP] = p_pp
+    b[I_PRP] = p_rp

@@ -289,3 +289,20 @@ def storage_into(x, alg, pv, storage):
     storage[3] = x[X_PRP] * pv[P_VPR] / alg[A_BRP]
     storage[4] = alg[A_MEQ]
     storage[5] = alg[A_FG]
+
+
+N_QUADRATURE = N_POWER + 1
+"""What the integrator integrates along its stages: the :data:`POWER_NAMES` and, last, the
+compression power of :func:`quadrature_into`."""
+
+
+@njit(cache=True)
+def quadrature_into(x, alg, dx, pv, out):
+    """The power flows of :data:`POWER_NAMES` at ``x`` and, in entry N_POWER, the rate of the
+    fluid's compression energy, sum over the four volumes of p V / beta(p) dp/dt (``dx`` =
+    f(x)). The balances of eq. (2.5)-(2.8) make power[0] = sum(power[1:9]) + that rate at
+    every state, so integrated by one quadrature the hydraulic ledger closes to rounding."""
+    power_into(x, alg, pv, out)
+    volume_p, volume_r = chamber_volumes(x[X_POS], pv)
+    out[N_POWER] = (x[X_PP] * volume_p / alg[A_BP] * dx[X_PP] + x[X_PR] * volume_r / alg[A_BR] * dx[X_PR]
+                    + x[X_PPP] * pv[P_VPP] / alg[A_BPP] * dx[X_PPP] + x[X_PRP] * pv[P_VPR] / alg[A_BRP] * dx[X_PRP])

@@ -19,7 +19,7 @@ import numpy as np
 from svdp_gym.constants import CONTROL_PERIOD_S
 from svdp_gym.plant.integrator import (  # noqa: F401 (re-exported)
     ABSOLUTE_TOLERANCE, ENERGY_NAMES, IMPLICIT_STATES, JACOBIAN_COLOURS, JACOBIAN_SPARSITY, N_ENERGY,
-    RELATIVE_TOLERANCE, Workspace, advance, exact_states, jacobian_into, run_open_loop,
+    RELATIVE_TOLERANCE, Workspace, advance, advance_within, exact_states, jacobian_into, run_open_loop,
 )
 from svdp_gym.plant.model import (  # noqa: F401 (re-exported)
     A_BP, A_BPP, A_BR, A_BRP, A_DMEQ, A_EP, A_ER, A_FF, A_FG, A_FS, A_MEQ, A_QP1, A_QP1S, A_QP2, A_QP3, A_QP4,
@@ -34,7 +34,7 @@ from svdp_gym.plant.tables import LookupTables
 
 __all__ = [
     'ABSOLUTE_TOLERANCE', 'ENERGY_NAMES', 'IMPLICIT_STATES', 'JACOBIAN_COLOURS', 'JACOBIAN_SPARSITY',
-    'N_ENERGY', 'RELATIVE_TOLERANCE', 'Workspace', 'advance', 'exact_states', 'jacobian_into',
+    'N_ENERGY', 'RELATIVE_TOLERANCE', 'Workspace', 'advance', 'advance_within', 'exact_states', 'jacobian_into',
     'run_open_loop', 'A_BP', 'A_BPP', 'A_BR', 'A_BRP', 'A_DMEQ', 'A_EP', 'A_ER', 'A_FF', 'A_FG', 'A_FS',
     'A_MEQ', 'A_QP1', 'A_QP1S', 'A_QP2', 'A_QP3', 'A_QP4', 'A_QP4S', 'A_QPL', 'A_QPP', 'A_QPV', 'A_QR1',
     'A_QR1S', 'A_QR2', 'A_QR3', 'A_QR4', 'A_QR4S', 'A_QRL', 'A_QRP', 'A_QRV', 'ALGEBRAIC_NAMES',
@@ -101,9 +101,11 @@ def _check_substeps(substeps: int) -> int:
 
 
 def simulate(x0: np.ndarray, inputs: np.ndarray, model: PlantModel | SvdpParameters | None = None,
-             substeps: int = DEFAULT_SUBSTEPS) -> np.ndarray:
+             substeps: int = DEFAULT_SUBSTEPS, tolerance_scale: float = 1.0) -> np.ndarray:
     """Open-loop run with the fast integrator: one row of ``inputs`` (N, 3) per 1 ms period,
-    steps of at most 1 ms / ``substeps``.
+    steps of at most 1 ms / ``substeps``, error bounds :data:`ABSOLUTE_TOLERANCE` and
+    :data:`RELATIVE_TOLERANCE` times ``tolerance_scale`` (in (0, 1]; 0.01 agrees with Radau at
+    rtol 1e-8 to some 1e-3 bar, benchmarks/switching_accuracy.py ``--reference tight``).
 
     Returns the states after each period, shape (N, 14); rows after a non-finite state are NaN.
     Inputs are used as given (no clipping), but must be finite; ``x0`` must be finite with the
@@ -123,9 +125,12 @@ def simulate(x0: np.ndarray, inputs: np.ndarray, model: PlantModel | SvdpParamet
     if not finite.all():
         row = int(np.argmin(finite))
         raise ValueError(f"inputs must be finite, row {row} is {u[row].tolist()}")
+    scale = _real(tolerance_scale, "tolerance_scale")
+    if not 1e-4 <= scale <= 1.0:
+        raise ValueError(f"tolerance_scale must be within [1e-4, 1], got {tolerance_scale}")
     record = np.full((u.shape[0], N_STATES), np.nan)
     run_open_loop(x, u, m.vector, m.arrays, _check_substeps(substeps), np.zeros(N_ENERGY), Workspace().arrays,
-                  record)
+                  record, scale)
     return record
 
 

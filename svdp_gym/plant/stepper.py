@@ -13,9 +13,9 @@ import math
 import numpy as np
 from numba import njit
 
-from svdp_gym.plant.jacobian import IMPLICIT_STATES, N_IMPLICIT, lu_factor_inplace, lu_solve_inplace
+from svdp_gym.plant.jacobian import IMPLICIT_STATES, N_IMPLICIT, w_factor_inplace, w_solve_inplace
 from svdp_gym.plant.model import (
-    N_POWER, N_STATES, P_TPDV, P_WN, P_ZETA, X_SPP, X_SPR, X_W, X_WD, power_into, rhs_into,
+    N_QUADRATURE, N_STATES, P_TPDV, P_WN, P_ZETA, X_SPP, X_SPR, X_W, X_WD, quadrature_into, rhs_into,
 )
 
 def _ros34pw2() -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -48,6 +48,8 @@ def _ros34pw2() -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray, 
 
 _GAMMA, _A, _C, _M, _E, _NODES = _ros34pw2()
 N_STAGES = _M.shape[0]
+_EXACT = (X_W, X_WD, X_SPP, X_SPR)
+"""The states :func:`exact_states` writes."""
 
 ABSOLUTE_TOLERANCE = np.array([3e-6, 3e-5, 7e2, 7e2, 7e2, 7e2, 1e-7, 1e-7, 1e-7, 1e-7])
 """Local error bound per implicit state, in its unit (m, m/s, Pa, Pa, Pa, Pa, m^3/s x 4).
@@ -113,22 +115,25 @@ def factor_w(jac, h, lu, piv):
                 value = 0.0
             lu[i, j] = -_GAMMA * h * value
         lu[i, i] += 1.0
-    return lu_factor_inplace(lu, piv)
+    return w_factor_inplace(lu, piv)
 
 
 # --- one step ------------------------------------------------------------------------------------
 
 @njit(cache=True)
-def ros34pw2_step(x, u, pv, tabs, h, lu, piv, f0, power0, alg, stages, power_stages, xt, fj, power, x_new, step_energy):
+def ros34pw2_step(x, u, pv, tabs, h, lu, piv, f0, power0, alg, stages, power_stages, xt, fj, power, x_new, step_energy,
+                  tolerance_scale):
     """One ROS34PW2 step of length ``h`` from ``x`` into ``x_new`` (``f0 = f(x)``,
-    ``power0`` the power flows at ``x``); ``step_energy`` receives the integrated power flows.
-    Returns the error estimate relative to the tolerance (accept if <= 1), or -1.0 if the step
-    is not finite."""
+    ``power0`` the quadrature integrands of :func:`svdp_gym.plant.model.quadrature_into` at ``x``);
+    ``step_energy`` receives their integrals over the step.
+    Returns the error estimate relative to the tolerance times ``tolerance_scale`` (accept if
+    <= 1), or -1.0 if the step is not finite."""
+    exact_states(x, u, pv, h, x_new)  # the servo and spools at the step's end (and at a node at h)
     for i in range(N_STAGES):
         if i == 0:
             for k in range(N_STATES):
                 fj[k] = f0[k]
-            for q in range(N_POWER):
+            for q in range(N_QUADRATURE):
                 power[q] = power0[q]
         else:
             for k in range(N_STATES):
@@ -138,23 +143,24 @@ def ros34pw2_step(x, u, pv, tabs, h, lu, piv, f0, power0, alg, stages, power_sta
                 if weight != 0.0:
                     for r in range(N_IMPLICIT):
                         xt[IMPLICIT_STATES[r]] += weight * stages[j, r]
-            exact_states(x, u, pv, _NODES[i] * h, xt)
+            if _NODES[i] == 1.0:
+                for k in _EXACT:
+                    xt[k] = x_new[k]
+            else:
+                exact_states(x, u, pv, _NODES[i] * h, xt)
             rhs_into(xt, u, pv, tabs, alg, fj)
-            power_into(xt, alg, pv, power)
+            quadrature_into(xt, alg, fj, pv, power)
         for r in range(N_IMPLICIT):
             value = _GAMMA * h * fj[IMPLICIT_STATES[r]]
             for j in range(i):
                 value += _GAMMA * _C[i, j] * stages[j, r]
             stages[i, r] = value
-        lu_solve_inplace(lu, piv, stages[i])
-        for q in range(N_POWER):
+        w_solve_inplace(lu, piv, stages[i])
+        for q in range(N_QUADRATURE):
             value = _GAMMA * h * power[q]
             for j in range(i):
                 value += _GAMMA * _C[i, j] * power_stages[j, q]
             power_stages[i, q] = value
-    for k in range(N_STATES):
-        x_new[k] = x[k]
-    exact_states(x, u, pv, h, x_new)
     error = 0.0
     for r in range(N_IMPLICIT):
         state = IMPLICIT_STATES[r]
@@ -166,9 +172,9 @@ def ros34pw2_step(x, u, pv, tabs, h, lu, piv, f0, power0, alg, stages, power_sta
         if not math.isfinite(value):
             return -1.0
         x_new[state] = value
-        bound = ABSOLUTE_TOLERANCE[r] + RELATIVE_TOLERANCE[r] * max(abs(x[state]), abs(value))
+        bound = tolerance_scale * (ABSOLUTE_TOLERANCE[r] + RELATIVE_TOLERANCE[r] * max(abs(x[state]), abs(value)))
         error = max(error, abs(estimate) / bound)
-    for q in range(N_POWER):
+    for q in range(N_QUADRATURE):
         value = 0.0
         for i in range(N_STAGES):
             value += _M[i] * power_stages[i, q]
