@@ -26,8 +26,7 @@ _OBS_BOUND = 100.0
 _float = np.float64  # info values: numbers that are also numpy scalars (TorchRL reads their dtype)
 _int = np.int64
 _NEUTRAL_STEP_INFO = {**NEUTRAL_STEP_INFO, "action_clipped": _int(0), "clipped_actions_total": _int(0)}
-"""Per-step info keys with their neutral values, also in the reset info, so that vector-env
-infos (autoreset steps included) always hold every key."""
+"""Per-step info keys at their neutral values, in the reset info too: vector-env infos always hold every key."""
 REFERENCE_FAMILIES = ("stroke", "multi_segment", "sinusoid")
 """``info["reference_family"]`` indexes this tuple (-1: a user trajectory of another family)."""
 __all__ = ["SvdpEnv", "CONDITION_PRESETS", "END_STOP_TOLERANCE_M", "KWARGS", "RANDOM_TRAJECTORY", "REFERENCE_FAMILIES",
@@ -117,21 +116,18 @@ class SvdpEnv(gym.Env):
 
     ```
 
-    - ``trajectory``: "quintic" (default), "ramp", "random" (a new reference drawn from
-      ``self.np_random`` at every reset), a ``Trajectory`` (on the 1 ms period), a dict of arrays
-      (``time_s`` or ``dt_s``, ``position_m``, optional ``velocity_m_s``, ``acceleration_m_s2``)
-      or ``(fn, duration_s)`` with ``fn(t) -> (position, velocity, acceleration)``.
+    - ``trajectory``: "quintic" (default), "ramp", "random" (drawn from ``self.np_random`` at every
+      reset), a ``Trajectory`` (on the 1 ms period), a dict of arrays (``time_s`` or ``dt_s``, ``position_m``,
+      optional ``velocity_m_s``, ``acceleration_m_s2``) or ``(fn, duration_s)``, ``fn(t) -> (x, v, a)``.
     - ``start``: "100mm" or "650mm" (full trajectory; directional ids accept only their own).
-    - ``sensor_noise``: False (ideal sensors), True (noisy position and the SA2 estimate of
-      section 8.2) or a ``SensorConfig``.
+    - ``sensor_noise``: False (ideal), True (noisy position, SA2 estimate, section 8.2) or a ``SensorConfig``.
     - ``randomize``: False, True (default ranges) or a ``RandomizationRanges``.
     - ``action_repeat``: control periods (1 ms) per agent step, default 1.
     - ``params``: base ``SvdpParameters`` (inside the lookup tables' grids); ``reward``: a ``RewardConfig``.
     - ``substeps``: the integrator's first try of sub-steps per 1 ms (default 1).
     - ``render_mode``: None, "rgb_array" or "human" (a matplotlib window).
-    - ``conditions``: None or "lab", the chapter 8 test rig (``svdp_gym.task.conditions``): its
-      loaded servo is put on top of ``params`` and of every randomised draw; an explicit
-      ``sensor_noise`` replaces its sensor.
+    - ``conditions``: None or "lab", the chapter 8 rig (``svdp_gym.task.conditions``): its loaded servo
+      goes on top of ``params`` and of every randomised draw; an explicit ``sensor_noise`` replaces its sensor.
     - Configuration objects may be plain dicts of their fields (``svdp_gym.plain``).
 
     ## Version History
