@@ -9,7 +9,16 @@ Controllers, discretisation and the figures against the thesis: docs/baselines.m
 """
 from .controllers import BlendedController, CascadeController, SwitchedController
 from .designs import CONTROLLER_DESIGNS, ControllerDesign
-from .policy import BaselinePolicy, available, make
+from .policy import BaselinePolicy, available
+from .policy import make as _make_svdp
+from .valve_cylinder import ValveCylinderPolicy, make_valve_cylinder
+
+
+def make(name: str, direction: str = "full", **kwargs):
+    """:func:`baselines.policy.make` for the SvDP ids' controllers (:func:`available`), and
+    ``"valve_cylinder"``: the ValveCylinder ids' baseline (:mod:`baselines.valve_cylinder`)."""
+    return make_valve_cylinder(direction, **kwargs) if name == "valve_cylinder" else _make_svdp(name, direction, **kwargs)
+
 
 __all__ = [
     "CONTROLLER_DESIGNS",
@@ -18,6 +27,7 @@ __all__ = [
     "CascadeController",
     "ControllerDesign",
     "SwitchedController",
+    "ValveCylinderPolicy",
     "available",
     "make",
 ]

@@ -12,7 +12,6 @@ import functools
 
 import numpy as np
 from scipy.integrate import solve_ivp
-from scipy.optimize import fsolve
 
 from svdp_gym.constants import CONTROL_PERIOD_S
 from svdp_gym.plant.integrator import ENERGY_NAMES
@@ -46,39 +45,30 @@ def rates(x: np.ndarray, spool_command: float, params: SvdpParameters = SvdpPara
     return dx, rate
 
 
-def _steady_residual(unknowns, position, model, sv):
-    x = np.zeros(N_STATES)
-    x[Y_POS] = position
-    x[Y_PA], x[Y_PB], x[Y_PS] = unknowns[0] * 1e5, unknowns[1] * 1e5, unknowns[2] * 1e5
-    x[Y_EPS], x[Y_SPOOL] = unknowns[3], unknowns[4] * 1e-3
-    dx = np.empty(N_STATES)
-    rates_into(x, np.array([x[Y_SPOOL]]), model.vector, model.arrays, sv, dx, np.empty(N_RATES))
-    beta = 1e9
-    return [dx[Y_VEL] * 100.0, dx[Y_PA] / beta * 1e6, dx[Y_PB] / beta * 1e6, dx[Y_PS] / beta * 1e6, dx[Y_EPS]]
-
-
 @functools.lru_cache(maxsize=256)
 def _rest(position_m: float, params: SvdpParameters, supply: ValveCylinderParameters) -> tuple[float, ...]:
     model = _cylinder(params)
-    sv = pack_supply(supply)
     p_set = supply.load_sensing_margin_pa if supply.supply_mode == "load_sensing" else supply.pump_cutoff_pressure_pa
-    leak_flow = 2.0 * supply.valve_land_leakage_m3_s_pa * p_set
-    guess = [0.5 * p_set / 1e5, 0.5 * p_set / 1e5, p_set / 1e5, leak_flow / supply.pump_max_flow_m3_s, 0.0]
-    solution, _, found, message = fsolve(_steady_residual, guess, args=(position_m, model, sv), full_output=True,
-                                         xtol=1e-12)
-    if found != 1:
-        raise RuntimeError(f"no rest state at {position_m} m: {message}")
+    p_tank = params.tank_pressure_pa
+    gravity = float(np.interp(position_m, model.tables.position_grid_m, model.tables.gravity_force_n))
+    p_rod = 0.5 * (p_set + p_tank)
+    p_piston = max((gravity + params.rod_area_m2 * p_rod) / params.piston_area_m2, p_tank)
+    leakage = supply.valve_land_leakage_m3_s_pa * (2.0 * p_set - p_piston - p_rod)
+    displacement = leakage / supply.pump_max_flow_m3_s
     x = np.zeros(N_STATES)
     x[Y_POS] = position_m
-    x[Y_PA], x[Y_PB], x[Y_PS] = solution[0] * 1e5, solution[1] * 1e5, solution[2] * 1e5
-    x[Y_EPS], x[Y_SPOOL] = solution[3], solution[4] * 1e-3
+    x[Y_PA], x[Y_PB] = p_piston, p_rod
+    x[Y_PS] = p_set - supply.pump_regulator_band_pa * displacement
+    x[Y_EPS] = displacement
     return tuple(x.tolist())
 
 
 def rest_state(position_m: float, params: SvdpParameters = SvdpParameters(),
                supply: ValveCylinderParameters = ValveCylinderParameters()) -> np.ndarray:
-    """The piston held at rest at ``position_m``: the steady state whose spool offset balances
-    the lands' leakage against the gravity load, the pump delivering that leakage."""
+    """The piston at rest at ``position_m``, spool centred: the rod chamber halfway between
+    supply and tank (where the lands' leakage holds it), the piston chamber carrying the
+    gravity load with it, the pump at its set point delivering the lands' leakage. The
+    leakage imbalance lets the piston creep (below 0.1 mm/s) until a controller holds it."""
     if isinstance(position_m, (bool, np.bool_)) or not isinstance(position_m, (int, float, np.integer, np.floating)):
         raise TypeError(f"position_m must be a real number, got {type(position_m).__name__}")
     if not 0.0 <= position_m <= params.stroke_m:
