@@ -27,8 +27,8 @@ parameters), so that a second run, or a run of another integrator, costs only th
         [--reference radau|tight]
 
 On a loaded machine a Radau reference of the sweep takes up to 10 minutes; ``--reference tight``
-compares against the fast integrator at a hundredth of its error bounds instead, which agrees
-with Radau to 0.0015 bar and 0.001 % of the peak velocity where both were run.
+compares against the fast integrator at a fiftieth of its error bounds instead, which agrees
+with Radau to 0.0015 bar and 0.003 % of the peak velocity where both were run.
 """
 from __future__ import annotations
 
@@ -91,14 +91,15 @@ def switching_run(period_ms: int, valve: bool, seed: int, model: pl.PlantModel,
     return fast, ref
 
 
-TIGHT_TOLERANCE_SCALE = 0.01
+TIGHT_TOLERANCE_SCALE = 0.02
 
 
 def reference_states(x0: np.ndarray, segments: list[tuple[float, np.ndarray]], model: pl.PlantModel,
                      reference: str) -> np.ndarray:
     """"radau": :func:`analysis.reference_open_loop`; "tight": the fast integrator with error
-    bounds a hundredth of the plant's (within 0.0015 bar and 0.001 % of Radau on the sweep's
-    2 ms runs from 100 mm, seeds 0-2), some 100 times faster than Radau."""
+    bounds a fiftieth of the plant's (within 0.003 % of the peak velocity, 0.001 bar in the
+    chambers and 0.0015 bar on the pump side of Radau on the sweep's six 2 ms runs from 100 mm,
+    seeds 0-2), some 100 times faster than Radau."""
     if reference == "tight":
         return pl.simulate(x0, inputs_of(segments), model, tolerance_scale=TIGHT_TOLERANCE_SCALE)
     return analysis.reference_open_loop(x0, segments, model)[1]
@@ -202,7 +203,7 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, nargs="*", default=list(SWEEP_SEEDS), help="seeds of the sweep")
     parser.add_argument("--cache", type=Path, default=None, help="folder for the reference runs")
     parser.add_argument("--reference", choices=("radau", "tight"), default="radau",
-                        help="the sweep's reference: Radau rtol 1e-8, or the fast integrator at 1/100 of its bounds")
+                        help="the sweep's reference: Radau rtol 1e-8, or the fast integrator at 1/50 of its bounds")
     args = parser.parse_args()
     model = pl.compile_model()
     if args.sweep:

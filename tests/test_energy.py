@@ -96,11 +96,11 @@ def run_plant(name):
 def test_ledger_closes(name):
     # The compression energy is integrated by the same quadrature as the power flows, from the
     # stages where the hydraulic balance holds exactly, so that ledger closes to rounding:
-    # measured |residual| / pump energy 1e-14 at most (8.4e-15, bang_bang_5ms_valve). With the
+    # measured |residual| / pump energy 1e-14 at most (9.8e-15, bang_bang_5ms_valve). With the
     # compression energy as trapezoids over the steps it was the integration error: up to
     # 3.9e-4 here and 1.2e-3 over env episodes with random actions. Bound 1e-9. The mechanical
     # ledger / its gross terms, still the integration error of the potential and kinetic
-    # trapezoids: 1.7e-5 at most (uniform_random_1ms). Bound 0.1 %.
+    # trapezoids: 1.5e-5 at most (uniform_random_1ms). Bound 0.1 %.
     plant, _ = run_plant(name)
     energy = dict(zip(pl.ENERGY_NAMES, plant.energy_j.tolist()))
     hydraulic, mechanical = residuals(energy)
@@ -229,9 +229,10 @@ def test_episode_metrics_report_the_whole_ledger(env_id, valve):
 @pytest.mark.parametrize("env_id", list(svdp_gym.ENV_IDS))
 def test_ledger_closes_under_random_actions(env_id):
     # What an untrained agent sends, the hardest inputs for the integrator. Measured over the
-    # evaluation window (seed 0): hydraulic residual 4.6e-15 / 1.6e-15 / 3.3e-15 of the pump
-    # energy (261.5 / 182.7 / 589.3 J; 1.2e-3 / 9.6e-4 / 1.2e-3 with the compression energy as
-    # trapezoids), mechanical 3.2e-6 / 4.5e-6 / 4.2e-6. Bounds 1e-9 and 0.1 %.
+    # evaluation window (seed 0): hydraulic residual 6.9e-15 / 8.4e-15 / 7.9e-15 of the pump
+    # energy (262.4 / 183.0 / 591.4 J; 1.2e-3 / 9.6e-4 / 1.2e-3 with the compression energy as
+    # trapezoids and the bounds before), mechanical 2.7e-6 / 1.8e-6 / 3.1e-6. Bounds 1e-9 and
+    # 0.1 %.
     env = gym.make(env_id)
     env.reset(seed=0)
     env.action_space.seed(0)

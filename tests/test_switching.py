@@ -40,13 +40,13 @@ def rms(a) -> float:
 
 # --- 1. accuracy against Radau -----------------------------------------------------------------
 
-# Measured (seed 0, 1 s from rest at 375 mm; velocity % of peak / p_p / p_r / p_pP / p_rP in bar
-# rms): 1 ms shut 0.111 / 0.015 / 0.026 / 0.061 / 0.033, 1 ms toggled 0.148 / 0.020 / 0.029 /
-# 0.040 / 0.062, 5 ms shut 0.025 / 0.013 / 0.020 / 0.098 / 0.059, 5 ms toggled 0.065 / 0.019 /
-# 0.026 / 0.049 / 0.058, 20 ms toggled 0.054 / 0.024 / 0.037 / 0.020 / 0.021; seeds 1 and 2 at
-# 1-10 ms stay within 0.6 of the bounds. The ROS2 integrator before gave up to 1.52 % / 0.60 /
-# 0.95 / 0.60 / 0.53 on the same table (benchmarks/switching_accuracy.py). Bounds: appendix
-# B.4's 1 % and 0.2 bar, and 0.3 bar on the pump side.
+# Measured: the worst over the 120 runs of ``benchmarks/switching_accuracy.py --sweep`` (hold
+# times 2-37 ms, seeds 0-4, starts 100 / 375 / 650 mm, valve shut and toggled) is 0.193 % of
+# the peak velocity, 0.150 bar in the chambers and 0.069 bar on the pump side rms; with the
+# error bounds twice as loose (the integrator before) 0.365 % / 0.238 / 0.135, three runs from
+# 100 mm beyond 0.2 bar. The ROS2 integrator before that gave up to 1.52 % / 0.95 / 0.60 on the
+# seed-0 runs from 375 mm sampled here. Bounds: appendix B.4's 1 % and 0.2 bar, and 0.3 bar on
+# the pump side.
 SWITCHING_CASES = [(1, False), (1, True), (5, False), (5, True), (20, True)]
 
 
@@ -69,6 +69,23 @@ def test_switching_inputs_match_reference(model, period_ms, valve):
     # measured minima fast / Radau -0.152 / -0.153 bar (1 ms) to -0.189 / -0.189 bar (5 ms), the
     # largest difference 0.001 bar. Bound 0.005 bar.
     assert abs(fast[:, pl.X_PP:pl.X_PRP + 1].min() - ref[:, pl.X_PP:pl.X_PRP + 1].min()) < 0.005 * BAR
+
+
+# The runs of the sweep the integrator before let out of the chambers' 0.2 bar (from 100 mm,
+# valve shut), against the integrator at a fiftieth of its error bounds, which agrees with
+# Radau to 0.001 bar in the chambers (docs/model.md, section 6.2). Measured now: 0.150 bar at
+# most over the sweep.
+@pytest.mark.parametrize("period_ms, seed", [(7, 0), (7, 4), (13, 1)])
+def test_untuned_switching_inputs_from_100_mm_stay_within_bounds(model, period_ms, seed):
+    segments = bang_bang_segments(period_ms, False, seed)
+    x0 = pl.rest_state(0.1, model)
+    fast = pl.simulate(x0, inputs_of(segments), model)
+    ref = pl.simulate(x0, inputs_of(segments), model, tolerance_scale=0.02)
+    peak = np.max(np.abs(ref[:, pl.X_VEL]))
+    assert rms(fast[:, pl.X_VEL] - ref[:, pl.X_VEL]) / peak < 0.01
+    for index, bound_bar in ((pl.X_PP, 0.2), (pl.X_PR, 0.2), (pl.X_PPP, 0.3), (pl.X_PRP, 0.3)):
+        error_bar = rms(fast[:, index] - ref[:, index]) / BAR
+        assert error_bar < bound_bar, f"{pl.STATE_NAMES[index]} rms error {error_bar:.3f} bar"
 
 
 def slam(model, direction):

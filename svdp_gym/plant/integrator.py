@@ -137,7 +137,7 @@ def advance(x, u, pv, tabs, duration, substeps, energy, work):
 @njit(cache=True)
 def advance_within(x, u, pv, tabs, duration, substeps, energy, work, tolerance_scale):
     """:func:`advance` with the error bounds scaled by ``tolerance_scale`` (1: the plant's;
-    0.01 makes the reference runs of benchmarks/switching_accuracy.py)."""
+    0.02 makes the reference runs of benchmarks/switching_accuracy.py)."""
     jac, lu, piv, control, x_cache, alg_cache, f_cache, counters = work
     alg = np.empty(N_ALGEBRAIC)
     f0 = np.empty(N_STATES)

@@ -104,7 +104,7 @@ def simulate(x0: np.ndarray, inputs: np.ndarray, model: PlantModel | SvdpParamet
              substeps: int = DEFAULT_SUBSTEPS, tolerance_scale: float = 1.0) -> np.ndarray:
     """Open-loop run with the fast integrator: one row of ``inputs`` (N, 3) per 1 ms period,
     steps of at most 1 ms / ``substeps``, error bounds :data:`ABSOLUTE_TOLERANCE` and
-    :data:`RELATIVE_TOLERANCE` times ``tolerance_scale`` (in (0, 1]; 0.01 agrees with Radau at
+    :data:`RELATIVE_TOLERANCE` times ``tolerance_scale`` (in [1e-4, 1]; 0.02 agrees with Radau at
     rtol 1e-8 to some 1e-3 bar, benchmarks/switching_accuracy.py ``--reference tight``).
 
     Returns the states after each period, shape (N, 14); rows after a non-finite state are NaN.
