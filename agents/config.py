@@ -41,7 +41,7 @@ from __future__ import annotations
 import copy
 import importlib
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import yaml
 
@@ -63,6 +63,9 @@ TRAINING_ONLY_KWARGS = ("reward", "action_repeat", "trajectory")
 """Env kwargs that shape training only: evaluation runs the env at 1 ms with the default
 reward (the agent's action repeat is replayed by :class:`agents.AgentPolicy`) and on the
 evaluation's own trajectories (a run on ``trajectory: random`` draws its training references)."""
+BATCHED_VECTOR_ENTRY = "svdp_gym.vector:SvdpVectorEnv"
+BATCHED_WRAPPERS = (RESIDUAL_WRAPPER, "agents.residual.ObservationSubset")
+"""The env wrappers :mod:`agents.batched` runs on the batched env."""
 PROJECT_KEYS = ("n_evaluations", "eval_freq", "checkpoint_freq", "validation", "test")
 
 
@@ -271,3 +274,16 @@ def check_baseline(name: str | None, direction: str) -> None:
         baselines.make(name, direction)
     except ValueError as exc:
         raise ConfigError(f"baseline {name!r} cannot run on this env: {exc}") from None
+
+
+def supports_batched(env_id: str, wrappers: Sequence[tuple[str, dict]]) -> str | None:
+    """None if the run can train on the batched env, else why not (for the error message)."""
+    import gymnasium as gym
+
+    spec = gym.spec(env_id)
+    if spec.vector_entry_point != BATCHED_VECTOR_ENTRY:
+        return f"{env_id} has no batched env (its vector_entry_point is {spec.vector_entry_point!r})"
+    others = [p for p, _ in wrappers if p not in BATCHED_WRAPPERS]
+    if others:
+        return f"the batched env runs only the wrappers {', '.join(BATCHED_WRAPPERS)}, not {', '.join(others)}"
+    return None

@@ -14,7 +14,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 from stable_baselines3.common.logger import CSVOutputFormat, HumanOutputFormat, Logger, TensorBoardOutputFormat
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
-from stable_baselines3.common.vec_env import DummyVecEnv
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecMonitor
 
 from .config import ConfigError, algo_class, build_env_kwargs, eval_policy_kwargs, import_object
 from .run_config import RunConfig
@@ -47,9 +47,17 @@ def make_training_env(config: RunConfig, rank: int) -> gym.Env:
     return env
 
 
-def training_vec_env(config: RunConfig) -> DummyVecEnv:
-    """The run's ``config.n_envs`` training envs in one DummyVecEnv, seeded from ``config.seed``."""
-    env = DummyVecEnv([functools.partial(make_training_env, config, i) for i in range(config.n_envs)])
+def training_vec_env(config: RunConfig) -> VecEnv:
+    """The run's ``config.n_envs`` training envs, env ``i`` seeded ``config.seed + i``: one batched env
+    (:mod:`agents.batched`) under VecMonitor, or N single envs, each in Monitor, in a DummyVecEnv
+    (``config.vec_env``); the same episodes either way."""
+    if config.vec_env == "batched":
+        from .batched import batched_training_env  # the batched env compiles its kernels on first use
+
+        env: VecEnv = VecMonitor(batched_training_env(config.env_id, config.n_envs,
+                                                      build_env_kwargs(config.env_kwargs), config.env_wrapper))
+    else:
+        env = DummyVecEnv([functools.partial(make_training_env, config, i) for i in range(config.n_envs)])
     env.seed(config.seed)
     return env
 

@@ -12,11 +12,15 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from .config import (RESIDUAL_WRAPPER, ZOO_KEYS, ConfigError, build_env_kwargs, check_baseline, check_env,
-                     class_entries, direction_of, env_name, import_object, load_hyperparams, load_project_settings)
+                     class_entries, direction_of, env_name, import_object, load_hyperparams, load_project_settings,
+                     supports_batched)
 from .residual import observation_indices, residual_scale_vector
 from .validation_sample import validation_sample
 
 OBSERVATION_WRAPPER = "agents.residual.ObservationSubset"
+VEC_ENVS = ("batched", "dummy")
+BATCHED_BY_DEFAULT = ("ppo", "a2c")
+"""Algorithms that train on the batched env unless told otherwise (``--vec-env``)."""
 REPLAYED_WRAPPERS = (RESIDUAL_WRAPPER, OBSERVATION_WRAPPER)
 """Wrappers :class:`agents.AgentPolicy` replays at evaluation (others may only reshape the reward)."""
 
@@ -45,6 +49,9 @@ class RunConfig:
     """The periodic evaluation's sample of the validation suite: ``trajectories`` (names), ``seeds``."""
     test: dict[str, Any] = field(default_factory=dict)
     """The main job's test-suite report: ``seeds`` per stochastic case, ``workers``."""
+    vec_env: str = "dummy"
+    """The training envs: ``batched`` (one :class:`svdp_gym.vector.SvdpVectorEnv`, :mod:`agents.batched`)
+    or ``dummy`` (N single envs in SB3's DummyVecEnv); the same episodes either way."""
 
     def _wrapper(self, path: str) -> dict[str, Any] | None:
         return next((kwargs for p, kwargs in self.env_wrapper if p == path), None)
@@ -117,12 +124,14 @@ def _apply_residual(wrappers: list[tuple[str, dict]], env_kwargs: dict[str, Any]
 def resolve_config(algo: str, env_id: str, cli_kwargs: dict[str, Any] | None = None, *, seed: int = 0,
                    residual: str | None = None, residual_scale: float | Sequence[float] | None = None,
                    n_timesteps: int | None = None, n_envs: int | None = None, eval_freq: int | None = None,
-                   checkpoint_freq: int | None = None, hyperparams: dict[str, Any] | None = None) -> RunConfig:
+                   checkpoint_freq: int | None = None, hyperparams: dict[str, Any] | None = None,
+                   vec_env: str | None = None) -> RunConfig:
     """The zoo entry of ``algo`` / ``env_id`` and ``project.yaml`` overridden by the given values, checked.
 
     ``hyperparams`` replace entries of the zoo entry (``--hyperparams``, the zoo's
     ``--hyperparams`` / ``-params``); ``residual`` "none" / "off" / "" switches off a residual
-    the YAML sets; a one-element ``residual_scale`` is a single scale. Raises
+    the YAML sets; a one-element ``residual_scale`` is a single scale; ``vec_env`` None is
+    :func:`default_vec_env`. Raises
     :class:`ConfigError` on a bad env id, env kwarg, wrapper, baseline, residual scale or budget.
     """
     direction = direction_of(env_id)
@@ -151,14 +160,27 @@ def resolve_config(algo: str, env_id: str, cli_kwargs: dict[str, Any] | None = N
         hyperparams={k: v for k, v in hp.items() if k not in ZOO_KEYS},
         callbacks=tuple(class_entries(hp.get("callback"), "callback")),
         validation=dict(project.get("validation") or {}), test=dict(project.get("test") or {}),
+        vec_env=vec_env if vec_env is not None else default_vec_env(algo, env_id, tuple(wrappers)),
     )
     if config.n_timesteps < 1 or config.n_envs < 1 or config.eval_freq < 1:
         raise ConfigError("--timesteps, --n-envs and --eval-freq must be >= 1")
+    if config.vec_env not in VEC_ENVS:
+        raise ConfigError(f"--vec-env must be one of {', '.join(VEC_ENVS)}, got {config.vec_env!r}")
+    if config.vec_env == "batched":
+        reason = supports_batched(config.env_id, config.env_wrapper)
+        if reason:
+            raise ConfigError(f"--vec-env batched: {reason} (use --vec-env dummy)")
     check_wrappers(config)
     check_baseline(config.residual, direction)
     check_env(config.env_id, build_env_kwargs(config.env_kwargs))
     validation_sample(config)  # the sample exists for this id and these conditions
     return config
+
+
+def default_vec_env(algo: str, env_id: str, wrappers: tuple[tuple[str, dict], ...]) -> str:
+    """``batched`` for the on-policy algorithms (many envs per update) where the env id and the
+    wrappers have a batched form, else ``dummy``."""
+    return "batched" if algo in BATCHED_BY_DEFAULT and supports_batched(env_id, wrappers) is None else "dummy"
 
 
 def check_wrappers(config: RunConfig) -> None:

@@ -40,6 +40,9 @@ def parser(prog: str = PROG) -> argparse.ArgumentParser:
     p.add_argument("--timesteps", type=int, default=None, help="training budget in agent steps (default: YAML)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--n-envs", type=int, default=None, help="parallel training envs (default: YAML)")
+    p.add_argument("--vec-env", choices=("batched", "dummy"), default=None,
+                   help="training envs: one batched env (svdp_gym.vector) or N single envs in a DummyVecEnv; the "
+                        "same episodes (default: batched for ppo / a2c, dummy for sac / td3)")
     p.add_argument("--residual", default=None, metavar="BASELINE",
                    help="residual RL on this baseline (conservative, high_performance, blended); 'none' disables "
                         "a residual set in the YAML")
@@ -121,6 +124,7 @@ def _run_config(args: argparse.Namespace, seed: int) -> RunConfig:
 
     return resolve_config(args.algo, env_id, parse_kwargs(args.env_kwargs), seed=seed, residual=args.residual,
                           residual_scale=args.residual_scale, n_timesteps=args.timesteps, n_envs=args.n_envs,
+                          vec_env=args.vec_env,
                           eval_freq=args.eval_freq, checkpoint_freq=args.checkpoint_freq,
                           hyperparams=parse_kwargs(args.hyperparams, "hyperparameter"))
 
