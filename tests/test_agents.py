@@ -312,7 +312,7 @@ def test_periodic_evaluation_logs_the_validation_sample_and_keeps_the_best_model
 
     # the residual job (ppo.yaml): an untrained actor sits on the conservative set
     config = resolve_config("ppo", NEG, {"sensor_noise": False, "randomize": False}, n_timesteps=10)
-    config = dataclasses.replace(config, validation={"trajectories": ["thesis_quintic"], "seeds": 1})
+    config = dataclasses.replace(config, validation={"trajectories": ["quintic_0.9x"], "seeds": 1})
     model = build_model(config, DummyVecEnv([lambda: make_training_env(config, 0)]))
     for name, limit in (("strict", (-1.0, -1.0)), ("loose", (math.inf, math.inf))):
         (tmp_path / name).mkdir()
@@ -325,8 +325,9 @@ def test_periodic_evaluation_logs_the_validation_sample_and_keeps_the_best_model
     assert len(rows) == 1 and float(rows[0]["rms_velocity_error_geomean_mm_s"]) == pytest.approx(
         m["rms_velocity_error_geomean_mm_s"])
     # an untrained actor on the conservative set: the ratio is the sample's figure against conservative
-    assert float(rows[0]["rms_velocity_error_mm_s:negative/thesis_quintic/nominal"]) == pytest.approx(
-        m["rms_velocity_error_ratio"] * 5.49, rel=0.02)  # conservative: 5.49 mm/s (docs/agents.md)
+    assert float(rows[0]["rms_velocity_error_mm_s:negative/quintic_0.9x/nominal"]) == pytest.approx(
+        m["rms_velocity_error_ratio"] * 4.48, rel=0.02)  # conservative: 4.48 mm/s (tests/test_training_speed.py's
+    # reference_episodes on this case)
     assert m["time_above_limit_s"] > 0  # the negative stroke exceeds 25 bar with the conservative set underneath
     assert (tmp_path / "loose" / "best_model.zip").is_file() and rows[0]["best"] == "1"
     assert not (tmp_path / "strict" / "best_model.zip").exists()

@@ -30,7 +30,9 @@ from svdp_app.distributed.suites import _chunks  # noqa: E402
 from svdp_gym import protocol as bm  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-CASES = ["--suite-cases", "*/thesis_quintic/nominal"]
+CASES = ["--suite-cases", "*/quintic_0.9x/nominal", "*/thesis_quintic/nominal"]
+"""One nominal quintic case in each suite: validation's 0.9x stroke, the test suite's thesis stroke."""
+SUITE_CASE = {"validation": "positive/quintic_0.9x/nominal", "test": "positive/thesis_quintic/nominal"}
 """One deterministic case per suite and direction: the suites' plumbing without their cost."""
 SWEEP = """\
 num_samples: 2
@@ -92,7 +94,7 @@ def test_two_seeds_on_local_ray(tmp_path):
     for seed in (0, 1):
         _check_run_folder(out / f"seed_{seed}", seed, 400)
     for suite in ("validation", "test"):
-        assert summary["suites"][suite]["cases"] == ["positive/thesis_quintic/nominal"]
+        assert summary["suites"][suite]["cases"] == [SUITE_CASE[suite]]
         per = summary[suite]["per_trial"]
         assert set(per) == {"seed_0", "seed_1"}
         ratios = [per[name]["ratio"] for name in ("seed_0", "seed_1")]
@@ -103,7 +105,7 @@ def test_two_seeds_on_local_ray(tmp_path):
         report = json.loads((out / f"benchmark_{suite}" / "benchmark.json").read_text())
         assert report["policies"]["seed_0"]["aggregate"]["rms_velocity_error_ratio_geomean"]["mean"] == ratios[0]
         # one case: the aggregate is the agent's rms velocity error over the conservative baseline's
-        case = "positive/thesis_quintic/nominal"
+        case = SUITE_CASE[suite]
         rms = {name: report["policies"][name]["cases"][case]["metrics"]["rms_velocity_error_mm_s"]["mean"]
                for name in ("seed_0", "conservative")}
         assert ratios[0] == pytest.approx(rms["seed_0"] / rms["conservative"], rel=1e-12)
@@ -217,15 +219,15 @@ def local_ray():
 @pytest.mark.slow
 def test_benchmark_on_ray_matches_the_process_pool(local_ray):
     """The same suite subset through Ray tasks and through the process pool: identical reports."""
-    suite = dist.suite_subset("validation", None, ["negative/thesis_ramp/nominal", "full/thesis_ramp/nominal",
-                                                   "positive/thesis_ramp/randomize"], 2)
+    suite = dist.suite_subset("validation", None, ["negative/ramp_0.9x/nominal", "full/ramp_0.9x/nominal",
+                                                   "positive/ramp_0.9x/randomize"], 2)
     specs = {"conservative": "conservative", "blended": "blended"}  # blended exists for the full id only
     pooled = bm.run_suite(specs, suite, workers=2, progress=False, resolver=RESOLVER)
     on_ray = dist.run_suite_on_ray(specs, suite, progress=False, chunks_per_cpu=3)
     assert json.dumps(on_ray, sort_keys=True) == json.dumps(pooled, sort_keys=True)
     cases = on_ray["policies"]["blended"]["cases"]
-    assert [c for c, e in cases.items() if e["metrics"] is not None] == ["full/thesis_ramp/nominal"]
-    randomized = on_ray["policies"]["conservative"]["cases"]["positive/thesis_ramp/randomize"]
+    assert [c for c, e in cases.items() if e["metrics"] is not None] == ["full/ramp_0.9x/nominal"]
+    randomized = on_ray["policies"]["conservative"]["cases"]["positive/ramp_0.9x/randomize"]
     assert [e["seed"] for e in randomized["episodes"]] == [1_000_000, 1_000_001]
 
 
@@ -234,7 +236,7 @@ def test_benchmark_command_runs_on_ray(tmp_path, capsys):
     """train.py --benchmark ... --ray: the suite's episodes as Ray tasks, the process pool's report."""
     import train
 
-    cases = ["positive/thesis_quintic/nominal", "positive/thesis_ramp/randomize"]
+    cases = ["positive/quintic_0.9x/nominal", "positive/ramp_0.9x/randomize"]
     common = ["--benchmark", "conservative", "high_performance", "--suite", "validation", "--seeds", "2",
               "--suite-cases", *cases, "--no-progress-bar"]
     assert train.main([*common, "--ray", "--out", str(tmp_path / "ray")]) == 0
