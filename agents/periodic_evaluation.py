@@ -14,7 +14,7 @@ from svdp_gym import protocol as bm
 
 from .residual import AgentPolicy
 from .run_config import RunConfig
-from .validation_sample import sample_episodes, summarise_sample, validation_sample
+from .validation_sample import better_checkpoint, sample_episodes, summarise_sample, validation_sample
 
 
 class PeriodicEvaluation(BaseCallback):
@@ -23,8 +23,9 @@ class PeriodicEvaluation(BaseCallback):
     reward), append the metrics to ``evaluations.csv``, record them in the SB3 logger as
     ``eval/<key>`` (CSV, stdout and, with ``--tensorboard``, TensorBoard) and keep
     ``best_model.zip``: the lowest geometric-mean rms velocity error among the evaluations
-    without a termination that, for a residual agent, exceed the pressure limit no more than
-    ``limit_ref`` (the residual baseline's figures on the same sample, :func:`limit_reference`).
+    without a termination that exceed the pressure limit no more than ``limit_ref`` (the
+    residual baseline's figures on the same sample, for plain RL the better thesis set's:
+    :func:`agents.validation_sample.limit_reference`, :func:`~agents.validation_sample.better_checkpoint`).
 
     ``reference``: the conservative baseline's episodes on the sample (computed at the first
     evaluation when not given), for the ratio column.
@@ -76,9 +77,7 @@ class PeriodicEvaluation(BaseCallback):
         if self.reference is None:
             self.reference = sample_episodes(baselines.make(bm.REFERENCE_POLICY, self.config.direction), self.sample)
         m = summarise_sample(sample_episodes(self.policy(), self.sample), self.reference)
-        within_limit = self.limit_ref is None or (m["time_above_limit_s"] <= self.limit_ref[0] + 1e-9
-                                                  and m["max_limit_excess_bar"] <= self.limit_ref[1] + 1e-6)
-        best = within_limit and m["terminated"] == 0 and m["rms_velocity_error_geomean_mm_s"] < self.best
+        best = better_checkpoint(m, self.best, self.limit_ref)
         if best:
             self.best = m["rms_velocity_error_geomean_mm_s"]
             self.model.save(self.out / "best_model.zip")

@@ -82,13 +82,47 @@ def summarise_sample(episodes: Mapping[str, list[dict[str, float]]],
     return out
 
 
+LIMIT_TOLERANCE_S = 1e-9
+LIMIT_TOLERANCE_BAR = 1e-6
+"""Rounding allowed above the reference's time above the limit and maximum excess."""
+
+
+def limit_baselines(config: RunConfig) -> list[str]:
+    """The policies whose pressure-limit figures a checkpoint must not exceed: a residual agent's
+    own baseline; for plain RL the thesis sets the targets compare with (conservative, high
+    performance and, on the full id, the blend)."""
+    if config.residual:
+        return [config.residual]
+    return ["conservative", "high_performance"] + (["blended"] if config.direction == "full" else [])
+
+
 def limit_reference(config: RunConfig, conservative: Mapping[str, list[dict[str, float]]] | None = None
-                    ) -> tuple[float, float] | None:
-    """(mean time above the limit, max excess) of the residual baseline on the validation sample;
-    ``conservative``: that baseline's episodes on the sample where already run (a conservative residual)."""
-    if not config.residual:
-        return None
-    episodes = conservative if conservative is not None and config.residual == bm.REFERENCE_POLICY else \
-        sample_episodes(baselines.make(config.residual, config.direction), validation_sample(config))
-    m = summarise_sample(episodes)
-    return m["time_above_limit_s"], m["max_limit_excess_bar"]
+                    ) -> tuple[float, float]:
+    """(mean time above the limit, max excess) on the validation sample that a checkpoint may
+    reach: the smallest of each over :func:`limit_baselines` (issue 19's target 2, the better
+    baseline, on the sample's aggregate); ``conservative``: that set's episodes on the sample
+    where already run."""
+    figures = []
+    for name in limit_baselines(config):
+        episodes = conservative if conservative is not None and name == bm.REFERENCE_POLICY else \
+            sample_episodes(baselines.make(name, config.direction), validation_sample(config))
+        m = summarise_sample(episodes)
+        figures.append((m["time_above_limit_s"], m["max_limit_excess_bar"]))
+    return min(t for t, _ in figures), min(e for _, e in figures)
+
+
+def within_limit(metrics: Mapping[str, float], limit_ref: tuple[float, float] | None) -> bool:
+    """Whether an evaluation's time above the limit and maximum excess are no worse than
+    ``limit_ref`` (:func:`limit_reference`; None: no limit)."""
+    if limit_ref is None:
+        return True
+    return (metrics["time_above_limit_s"] <= limit_ref[0] + LIMIT_TOLERANCE_S
+            and metrics["max_limit_excess_bar"] <= limit_ref[1] + LIMIT_TOLERANCE_BAR)
+
+
+def better_checkpoint(metrics: Mapping[str, float], best_geomean_mm_s: float,
+                      limit_ref: tuple[float, float] | None) -> bool:
+    """The choice of ``best_model.zip``: no termination, within the pressure limit's reference
+    (:func:`within_limit`) and a lower geometric-mean rms velocity error than the best so far."""
+    return (within_limit(metrics, limit_ref) and metrics["terminated"] == 0
+            and metrics["rms_velocity_error_geomean_mm_s"] < best_geomean_mm_s)
