@@ -15,7 +15,8 @@ as training time. Its aggregate is the geometric mean over the sample's cases of
 velocity error over the conservative baseline's on the same seeds
 (:func:`svdp_gym.protocol.ratio_geomean`); the conservative figures are computed once. A
 set-up *reaches* the conservative aggregate at the first evaluation with a ratio below 1
-(``--target``) and no terminated episode, and stops there, or at ``--budget-s`` seconds of
+(``--target``) and no terminated episode, and stops there (with ``--until-hp`` only once its
+ratio to the high-performance set, computed from the same episodes, is below 1 too), or at ``--budget-s`` seconds of
 training (``--eval-at-start`` evaluates the untrained policy too). Its last policy then runs
 on every validation case of the id (``--final-seeds`` seeds per stochastic case): the final
 validation ratio.
@@ -33,6 +34,10 @@ files are read once, at the start, so that an edit during a run cannot split it)
   with 1 torch thread / torch's default thread count;
 * ``sb3_ppo_16envs``: SB3 PPO with the algorithm arguments of ``ppo.yaml`` on 16 plain envs
   in a DummyVecEnv, 256 steps per env per rollout, batch 512;
+* ``sb3_ppo_batched_16`` / ``sb3_ppo_batched_64``: SB3 PPO with ``ppo.yaml``'s arguments on 16 /
+  64 plain envs at a 10 ms agent step in one batched env (:mod:`agents.batched`), 4096 agent
+  steps per rollout; the row also gives the batched env's own rate on random actions (steps
+  per wall and per CPU second, measured in the same process before training);
 * ``sbx_sac`` / ``sbx_tqc`` / ``sbx_crossq``: the JAX port (``sbx-rl``) with the algorithm
   arguments of ``sac.yaml`` (CrossQ: learning rate 1e-3, no target network, a 512-wide
   critic). They run under ``--sbx-python`` (default: this interpreter), e.g. a separate
@@ -63,7 +68,8 @@ import time
 from pathlib import Path
 from typing import Any, Sequence
 
-from svdp_app.training_speed.measure import make_plan, run_setup, sample_suite, vec_env_overhead
+from svdp_app.training_speed.measure import make_plan, run_setup, sample_suite
+from svdp_app.training_speed.overhead import vec_env_overhead
 from svdp_app.training_speed.report import machine_state, markdown
 from svdp_app.training_speed.setups import DEFAULT_CASES, Setup, env_id_of, setups
 from svdp_gym.constants import ENV_ID_OF, ENV_IDS
@@ -116,6 +122,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--eval-every", type=int, default=2500, help="agent steps between evaluations (default 2500)")
     p.add_argument("--target", type=float, default=1.0,
                    help="stop below this ratio to the conservative baseline (default 1: its aggregate)")
+    p.add_argument("--until-hp", action="store_true",
+                   help="go on past the conservative bar until the ratio to the high-performance set is below 1 too")
     p.add_argument("--eval-at-start", action="store_true", help="evaluate the untrained policy too (at 0 steps)")
     p.add_argument("--eval-min-s", type=float, default=15.0,
                    help="training seconds at least between two evaluations, which bounds their number for the "
@@ -167,7 +175,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     report: dict[str, Any] = {"command": shlex.join([sys.executable, *sys.argv]), "machine_start": machine_state()}
     plan = make_plan(env_id, cases=args.cases, eval_seeds=args.eval_seeds, final_seeds=args.final_seeds,
                      eval_every=args.eval_every, eval_min_s=args.eval_min_s, eval_at_start=args.eval_at_start,
-                     target=args.target, budget_s=args.budget_s, seed=args.seed, with_reference=bool(names))
+                     target=args.target, budget_s=args.budget_s, seed=args.seed, with_reference=bool(names),
+                     until_hp=args.until_hp)
     plan["setups"] = {name: dataclasses.asdict(available[name]) for name in names}
     if args.overhead_steps:
         report["vec_env_overhead"] = vec_env_overhead(env_id, plan["env_kwargs"], args.overhead_steps,
@@ -185,7 +194,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         row["load_average_after"] = [round(x, 2) for x in os.getloadavg()]
         rows.append(row)
     report.update({k: plan[k] for k in ("env_id", "env_kwargs", "cases", "eval_seeds", "final_seeds",
-                                        "eval_every", "eval_min_s", "eval_at_start", "target", "budget_s", "seed")})
+                                        "eval_every", "eval_min_s", "eval_at_start", "target", "budget_s", "seed",
+                                        "until_hp")})
     report.update(setups=rows, machine_end=machine_state(), total_wall_s=round(time.perf_counter() - t0, 1))
     (out / "training_speed.json").write_text(json.dumps(report, indent=1, allow_nan=True) + "\n")
     table = markdown(report)

@@ -96,8 +96,11 @@ def test_setups_follow_the_files():
     assert project.hyperparams["learning_rate"] == float(entry["learning_rate"])
     plain = {**shipped["env_kwargs"], "trajectory": "random", "randomize": True, "sensor_noise": True}
     for name, setup in found.items():
-        if name != "sb3_sac_project":
-            assert setup.env_kwargs == plain and setup.wrappers == (), name
+        if name.startswith("sb3_ppo_batched_"):  # the batched rows: the same env at the 10 ms decision period
+            assert setup.env_kwargs == {**plain, "action_repeat": 10} and setup.vec_env == "batched", name
+            assert setup.n_envs * setup.hyperparams["n_steps"] == 4096 and setup.wrappers == (), name
+        elif name != "sb3_sac_project":
+            assert setup.env_kwargs == plain and setup.wrappers == () and setup.vec_env == "dummy", name
     assert found["sb3_sac_shipped"].hyperparams["gradient_steps"] == shipped["hyperparams"]["gradient_steps"]
     assert found["sb3_sac_ratio_threads"].threads is None and found["sb3_sac_ratio_1thread"].threads == 1
     assert setups.Setup.from_plain(json.loads(json.dumps(dataclasses.asdict(project)))) == project
@@ -141,3 +144,24 @@ def test_one_setup_end_to_end(tmp_path):
         assert row["train_s"] >= budget
     assert row["final_validation"] is None
     assert "sb3_sac_shipped" in (tmp_path / "training_speed.md").read_text()
+
+
+def test_stop_callback_counts_both_bars_and_cpu_time():
+    """The conservative bar and the HP bar are reached at their first clean evaluation; with
+    until_hp the run goes on past the first; training CPU time excludes the evaluations."""
+    for until_hp, stops_after in ((False, 2), (True, 3)):
+        results = iter([{"ratio": 0.9, "hp_ratio": 3.0, "terminated_episodes": 1, "eval_s": 0.0},
+                        {"ratio": 0.8, "hp_ratio": 2.0, "terminated_episodes": 0, "eval_s": 0.0},
+                        {"ratio": 0.5, "hp_ratio": 0.9, "terminated_episodes": 0, "eval_s": 0.0}])
+        callback = measure._stop_callback(lambda model: next(results), 1, 0.0, 1e9, True, until_hp=until_hp)
+        callback.model = None
+        callback.num_timesteps = 0
+        for k in range(3):
+            callback.num_timesteps = 100 * (k + 1)
+            callback.evaluate_now()
+            if callback.stop:
+                break
+        assert len(callback.evaluations) == stops_after
+        assert callback.reached["timesteps"] == 200
+        assert (callback.reached_hp["timesteps"] if callback.reached_hp else None) == (300 if until_hp else None)
+        assert 0 <= callback.train_cpu_s() <= callback.evaluations[-1]["train_cpu_s"] + 1.0

@@ -1,4 +1,4 @@
-"""One training set-up trained to the stopping criterion, its final validation, and the vector-env overhead.
+"""One training set-up trained to the stopping criterion, and its final validation.
 
 Every ``eval_every`` agent steps (and no sooner than ``eval_min_s`` training seconds after the
 last evaluation) the deterministic policy runs on a fixed sample of the validation suite; its
@@ -27,8 +27,6 @@ from svdp_gym.constants import ENV_IDS
 from .setups import DEFAULT_CASES, Setup, plain_env_kwargs
 
 BOOTSTRAP_RESAMPLES = 500
-OVERHEAD_ENV_COUNTS = (1, 8, 16)
-OVERHEAD_SUBPROC_ENVS = 2
 
 
 def make_env(env_id: str, kwargs: Mapping[str, Any], seed: int,
@@ -75,19 +73,14 @@ def _episodes(report: Mapping, policy: str) -> dict[str, list[dict]]:
     return {case: data["episodes"] for case, data in report["policies"][policy]["cases"].items()}
 
 
-def reference_episodes(suite: bm.Suite) -> dict[str, list[dict]]:
-    """Per case, the conservative baseline's per-seed metrics (seed, rms_velocity_error_mm_s, ...)."""
-    report = bm.run_suite({bm.REFERENCE_POLICY: bm.REFERENCE_POLICY}, suite, workers=1, progress=False,
-                          resolver=RESOLVER, n_resamples=10)
-    return _episodes(report, bm.REFERENCE_POLICY)
+def reference_episodes(suite: bm.Suite, policy: str = bm.REFERENCE_POLICY) -> dict[str, list[dict]]:
+    """Per case, a baseline's per-seed metrics (seed, rms_velocity_error_mm_s, ...); default the conservative set."""
+    report = bm.run_suite({policy: policy}, suite, workers=1, progress=False, resolver=RESOLVER, n_resamples=10)
+    return _episodes(report, policy)
 
 
-def suite_ratio(policy: Any, suite: bm.Suite, reference: Mapping[str, list[dict]]) -> dict[str, Any]:
-    """``policy`` on ``suite``: the aggregate ratio to the reference episodes, terminations, per-case rms."""
-    t0 = time.perf_counter()
-    report = bm.run_suite({"agent": "agent"}, suite, workers=1, progress=False,
-                          resolver=lambda spec, direction: policy, n_resamples=10)
-    mine = _episodes(report, "agent")
+def _ratio(suite: bm.Suite, mine: Mapping[str, list[dict]], reference: Mapping[str, list[dict]]) -> dict[str, Any]:
+    """The aggregate ratio of ``mine`` to ``reference`` (same seeds), inf where an error is missing."""
     key = "rms_velocity_error_mm_s"
     pairs = []
     for case in suite.cases:
@@ -96,16 +89,30 @@ def suite_ratio(policy: Any, suite: bm.Suite, reference: Mapping[str, list[dict]
             raise ValueError(f"case {case.name}: the reference was run on other seeds")
         pairs.append(([e[key] for e in ours], [e[key] for e in ref]))
     if all(np.isfinite(v).all() and min(v) > 0 for values in pairs for v in values):
-        ratio = bm.ratio_geomean(pairs, BOOTSTRAP_RESAMPLES)
-    else:  # an episode that ends before its evaluation window has no error to compare: no ratio
-        ratio = {"mean": math.inf, "ci95": [math.inf, math.inf]}
-    return {
+        return bm.ratio_geomean(pairs, BOOTSTRAP_RESAMPLES)
+    return {"mean": math.inf, "ci95": [math.inf, math.inf]}  # an episode ended before its window: no ratio
+
+
+def suite_ratio(policy: Any, suite: bm.Suite, reference: Mapping[str, list[dict]],
+                hp_reference: Mapping[str, list[dict]] | None = None) -> dict[str, Any]:
+    """``policy`` on ``suite``: the aggregate ratio to the reference episodes (and, given
+    ``hp_reference``, to the high-performance set's: ``hp_ratio``), terminations, per-case rms."""
+    t0 = time.perf_counter()
+    report = bm.run_suite({"agent": "agent"}, suite, workers=1, progress=False,
+                          resolver=lambda spec, direction: policy, n_resamples=10)
+    mine = _episodes(report, "agent")
+    ratio = _ratio(suite, mine, reference)
+    key = "rms_velocity_error_mm_s"
+    out = {
         "ratio": ratio["mean"],
         "ratio_ci95": ratio["ci95"],
         "terminated_episodes": int(sum(e["terminated"] > 0 for eps in mine.values() for e in eps)),
         "rms_velocity_error_mm_s": {c: float(np.mean([e[key] for e in eps])) for c, eps in mine.items()},
-        "eval_s": round(time.perf_counter() - t0, 2),
     }
+    if hp_reference is not None:
+        out["hp_ratio"] = _ratio(suite, mine, hp_reference)["mean"]
+    out["eval_s"] = round(time.perf_counter() - t0, 2)
+    return out
 
 
 # ----------------------------------------------------------------------------- one set-up
@@ -129,7 +136,7 @@ def build_model(setup: Setup, env, seed: int):
 
 
 def _stop_callback(evaluate, eval_every: int, eval_min_s: float, budget_s: float, on_policy: bool,
-                   at_start: bool = False, target: float = 1.0):
+                   at_start: bool = False, target: float = 1.0, until_hp: bool = False):
     """An SB3 callback: evaluate every ``eval_every`` agent steps (and no sooner than
     ``eval_min_s`` training seconds after the last evaluation), stop below ratio ``target``
     (without a terminated episode) or at the budget.
@@ -138,6 +145,8 @@ def _stop_callback(evaluate, eval_every: int, eval_min_s: float, budget_s: float
     on-policy learner is evaluated at the start of a rollout (its policy has just been
     updated); an off-policy one after any env step. ``at_start``: evaluate the untrained
     policy too (at 0 steps; it may reach there, e.g. a residual on the reference itself).
+    ``until_hp``: go on past the conservative bar until the ratio to the high-performance set
+    (``hp_ratio``) is below 1 too. CPU time of this process is counted as wall time is.
     """
     from stable_baselines3.common.callbacks import BaseCallback
 
@@ -146,6 +155,9 @@ def _stop_callback(evaluate, eval_every: int, eval_min_s: float, budget_s: float
             super().__init__()
             self.evaluations: list[dict[str, Any]] = []
             self.reached: dict[str, Any] | None = None
+            self.reached_hp: dict[str, Any] | None = None
+            self.c0 = time.process_time()
+            self.eval_cpu_s = 0.0
             self.last = 0
             self.last_s = 0.0
             self.eval_s = 0.0
@@ -157,25 +169,34 @@ def _stop_callback(evaluate, eval_every: int, eval_min_s: float, budget_s: float
         def train_s(self) -> float:
             return time.perf_counter() - self.t0 - self.eval_s
 
+        def train_cpu_s(self) -> float:
+            return time.process_time() - self.c0 - self.eval_cpu_s
+
         def _on_training_start(self) -> None:
             self.t0 = time.perf_counter()
+            self.c0 = time.process_time()
             if at_start:
                 self.evaluate_now()
 
         def evaluate_now(self) -> dict[str, Any]:
             train_s = self.train_s()
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             result = {"timesteps": int(self.num_timesteps), "train_s": round(train_s, 2),
-                      "wall_s": round(t - self.t0, 2), **evaluate(self.model)}
+                      "train_cpu_s": round(self.train_cpu_s(), 2), "wall_s": round(t - self.t0, 2),
+                      **evaluate(self.model)}
             self.eval_s += time.perf_counter() - t
+            self.eval_cpu_s += time.process_time() - c
             self.last = self.num_timesteps
             self.last_s = train_s
             self.evaluations.append(result)
             print(f"  {self.num_timesteps:>8d} steps {train_s:7.1f} s: ratio {result['ratio']:.3f}, "
                   f"{result['terminated_episodes']} terminated, eval {result['eval_s']:.1f} s", flush=True)
-            if self.reached is None and result["ratio"] < target and result["terminated_episodes"] == 0:
+            clean = result["terminated_episodes"] == 0
+            if self.reached is None and result["ratio"] < target and clean:
                 self.reached = result
-                self.stop = True
+            if self.reached_hp is None and result.get("hp_ratio", math.inf) < 1.0 and clean:
+                self.reached_hp = result
+            self.stop = self.stop or (self.reached_hp if until_hp else self.reached) is not None
             return result
 
         def due(self) -> bool:
@@ -225,18 +246,31 @@ def run_setup(setup: Setup, plan: Mapping[str, Any]) -> dict[str, Any]:
     sample = sample_suite(direction, plan["cases"], plan["eval_seeds"])
 
     def evaluate(model) -> dict[str, Any]:
-        return suite_ratio(agent_policy(setup, model, direction), sample, plan["reference"]["sample"])
+        return suite_ratio(agent_policy(setup, model, direction), sample, plan["reference"]["sample"],
+                           plan["reference"].get("sample_hp"))
 
-    env = DummyVecEnv([functools.partial(make_env, env_id, setup.env_kwargs, plan["seed"] + rank, setup.wrappers)
-                       for rank in range(setup.n_envs)])
+    env_only = None
+    if setup.vec_env == "batched":
+        from agents.batched import batched_training_env
+        from agents.config import build_env_kwargs
+
+        from .overhead import batched_env_rate
+
+        env = batched_training_env(env_id, setup.n_envs, build_env_kwargs(dict(setup.env_kwargs)), setup.wrappers)
+        env.seed(plan["seed"])
+        env_only = batched_env_rate(env, plan.get("env_rate_s", 5.0), plan["seed"])
+    else:
+        env = DummyVecEnv([functools.partial(make_env, env_id, setup.env_kwargs, plan["seed"] + rank, setup.wrappers)
+                           for rank in range(setup.n_envs)])
     env.seed(plan["seed"])
     t_build = time.perf_counter()
     model = build_model(setup, env, plan["seed"])
     build_s = time.perf_counter() - t_build
     callback = _stop_callback(evaluate, plan["eval_every"], plan["eval_min_s"], plan["budget_s"], setup.on_policy,
-                              plan.get("eval_at_start", False), plan.get("target", 1.0))
+                              plan.get("eval_at_start", False), plan.get("target", 1.0), plan.get("until_hp", False))
     model.learn(10**9, callback=callback, progress_bar=False)
     train_s = callback.train_s()
+    train_cpu_s = callback.train_cpu_s()
     steps = int(model.num_timesteps)
     if callback.reached is None and (not callback.evaluations or callback.evaluations[-1]["timesteps"] != steps):
         callback.evaluate_now()  # (a policy that reached is the one evaluated: it stops within that rollout)
@@ -256,13 +290,19 @@ def run_setup(setup: Setup, plan: Mapping[str, Any]) -> dict[str, Any]:
         "wrappers": _plain(setup.wrappers),
         "torch_threads": torch.get_num_threads(), "build_s": round(build_s, 2),
         "train_s": round(train_s, 1), "timesteps": steps,
+        "vec_env": setup.vec_env, "train_cpu_s": round(train_cpu_s, 1),
         "steps_per_s": steps / train_s if train_s > 0 else math.nan,
+        "steps_per_cpu_s": steps / train_cpu_s if train_cpu_s > 0 else math.nan,
+        "env_only": env_only,
         "learning_steps_per_s": learning_rate,
         "learning_starts": learning_steps,
         "reached": reached is not None,
         "reached_timesteps": reached["timesteps"] if reached else None,
         "reached_train_s": reached["train_s"] if reached else None,
         "reached_wall_s": reached["wall_s"] if reached else None,
+        "reached_hp": callback.reached_hp is not None,
+        "reached_hp_timesteps": callback.reached_hp["timesteps"] if callback.reached_hp else None,
+        "reached_hp_train_s": callback.reached_hp["train_s"] if callback.reached_hp else None,
         "best_ratio": best["ratio"], "best_ratio_timesteps": best["timesteps"],
         "final_sample_ratio": callback.evaluations[-1]["ratio"],
         "final_validation": final,
@@ -275,76 +315,26 @@ def _plain(value: Any) -> Any:
     return json.loads(json.dumps(value, default=str))
 
 
-# ----------------------------------------------------------------------------- vector-env overhead
-
-
-def vec_env_overhead(env_id: str, kwargs: Mapping[str, Any], steps: int, repeats: int = 3,
-                     seed: int = 0) -> dict[str, float]:
-    """Microseconds per agent step with random actions: the bare env and the vector envs.
-
-    Each figure is the fastest of ``repeats`` blocks of ``steps`` agent steps, the
-    configurations taking turns, after an untimed warm-up block: on a shared machine the
-    fastest block is the one least slowed by the other jobs.
-    """
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
-
-    rng = np.random.default_rng(seed)
-    bare = make_env(env_id, kwargs, seed).env  # without the Monitor: the bare env of gym.make
-
-    def step_bare(block: np.ndarray) -> None:
-        for action in block[:, 0]:
-            _, _, terminated, truncated, _ = bare.step(action)
-            if terminated or truncated:
-                bare.reset()
-
-    def makers(n: int) -> list:
-        return [functools.partial(make_env, env_id, kwargs, seed + i) for i in range(n)]
-
-    envs: dict[str, tuple[Any, int]] = {"bare_env": (step_bare, 1)}
-    vecs = [DummyVecEnv(makers(n)) for n in OVERHEAD_ENV_COUNTS]
-    vecs.append(SubprocVecEnv(makers(OVERHEAD_SUBPROC_ENVS), start_method="fork"))
-    for vec in vecs:
-        vec.reset()
-        kind = "subproc" if isinstance(vec, SubprocVecEnv) else "dummy"
-
-        def step_vec(block: np.ndarray, vec=vec) -> None:
-            for actions in block:
-                vec.step(actions)
-
-        envs[f"{kind}_{vec.num_envs}"] = (step_vec, vec.num_envs)
-    best = {name: math.inf for name in envs}
-    try:
-        for repeat in range(repeats + 1):
-            for name, (run, n) in envs.items():
-                block = rng.uniform(-1.0, 1.0, size=(max(steps // n, 1), n, 2)).astype(np.float32)
-                t = time.perf_counter()
-                run(block if repeat else block[: max(len(block) // 10, 1)])
-                if repeat:
-                    best[name] = min(best[name], 1e6 * (time.perf_counter() - t) / (len(block) * n))
-    finally:
-        bare.close()
-        for vec in vecs:
-            vec.close()
-    return best
-
-
 def make_plan(env_id: str, *, cases: Sequence[str] | None = None, eval_seeds: int = 2, final_seeds: int = 3,
               eval_every: int = 2500, eval_min_s: float = 15.0, eval_at_start: bool = False, target: float = 1.0,
-              budget_s: float = 300.0, seed: int = 0, with_reference: bool = True) -> dict[str, Any]:
+              budget_s: float = 300.0, seed: int = 0, with_reference: bool = True,
+              until_hp: bool = False) -> dict[str, Any]:
     """What every set-up's process needs: env, sample, reference episodes (unless not
-    ``with_reference``), budget (the script's options of the same names)."""
+    ``with_reference``: the conservative and the high-performance set's), budget (the script's
+    options of the same names)."""
     direction = ENV_IDS[env_id]
     sample = sample_suite(direction, list(cases or DEFAULT_CASES[direction]), eval_seeds)
     reference: dict[str, Any] = {}
     if with_reference:
         t0 = time.perf_counter()
         reference["sample"] = reference_episodes(sample)
+        reference["sample_hp"] = reference_episodes(sample, "blended" if direction == "full" else "high_performance")
         if final_seeds:
             reference["final"] = reference_episodes(direction_suite(direction, final_seeds))
         print(f"conservative reference: {time.perf_counter() - t0:.1f} s", flush=True)
     return {"env_id": env_id, "env_kwargs": plain_env_kwargs(env_id), "cases": [c.name for c in sample.cases],
             "eval_seeds": eval_seeds, "final_seeds": final_seeds, "eval_every": eval_every,
             "eval_min_s": eval_min_s, "eval_at_start": eval_at_start, "target": target,
-            "budget_s": budget_s, "seed": seed, "reference": reference}
+            "budget_s": budget_s, "seed": seed, "until_hp": until_hp, "reference": reference}
 
 

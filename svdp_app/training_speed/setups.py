@@ -39,6 +39,8 @@ class Setup:
     n_envs: int = 1
     threads: int | None = 1
     """torch threads; None keeps torch's default."""
+    vec_env: str = "dummy"
+    """``dummy`` (N single envs in a DummyVecEnv) or ``batched`` (one batched env, :mod:`agents.batched`)."""
 
     @classmethod
     def from_plain(cls, data: Mapping[str, Any]) -> "Setup":
@@ -50,6 +52,8 @@ class Setup:
         return self.algo == "ppo"
 
 
+BATCHED_ENV_COUNTS = (16, 64)
+"""Envs of the batched PPO set-ups (4096 agent steps per rollout in each)."""
 NON_CONSTRUCTOR_KEYS = ("n_timesteps", "n_envs", "env_kwargs", "residual", "residual_scale", "action_noise",
                         "eval_freq", "eval_episodes", "checkpoint_freq", "normalize", "env_wrapper", "callback",
                         "frame_stack", "noise_type", "noise_std")
@@ -131,6 +135,7 @@ def setups(env_id: str) -> dict[str, Setup]:
     ratio = {**shipped, "train_freq": 8, "gradient_steps": 2, "batch_size": 512}
     ratio_what = "train_freq 8, gradient_steps 2, batch 512"
     ppo = {**_yaml("ppo", env_id), "n_steps": 256, "batch_size": 512}
+    plain_10ms = {**plain, "action_repeat": 10}
     sbx_sac = {k: v for k, v in sac.items() if k != "policy"}
     crossq = {k: v for k, v in sbx_sac.items() if k != "tau"}
     crossq.update(learning_rate=1e-3, policy_kwargs={**crossq.get("policy_kwargs", {}),
@@ -157,6 +162,9 @@ def setups(env_id: str) -> dict[str, Setup]:
         Setup("sb3_ppo_16envs", "sb3", "ppo", "SB3 PPO, plain env x 16 (DummyVecEnv), ppo.yaml's arguments "
               f"(net {(ppo.get('policy_kwargs') or {}).get('net_arch')}, gamma {ppo.get('gamma')}), "
               "n_steps 256, batch 512", ppo, plain, n_envs=16),
+        *(Setup(f"sb3_ppo_batched_{n}", "sb3", "ppo", f"SB3 PPO, plain env at a 10 ms agent step x {n} (batched env), "
+                f"ppo.yaml's arguments, n_steps {4096 // n}, batch 512", {**ppo, "n_steps": 4096 // n}, plain_10ms,
+                n_envs=n, vec_env="batched") for n in BATCHED_ENV_COUNTS),
         Setup("sbx_sac", "sbx", "sac", "SBX SAC, plain env, sac.yaml's arguments", sbx_sac, plain),
         Setup("sbx_tqc", "sbx", "tqc", "SBX TQC, plain env, sac.yaml's arguments", sbx_sac, plain),
         Setup("sbx_crossq", "sbx", "crossq", "SBX CrossQ, plain env, sac.yaml's arguments, lr 1e-3, critic 512x512",
