@@ -83,7 +83,7 @@ def verdict(report: Mapping, agent: str, description: str) -> tuple[str, dict[st
         parts.append(f"vs {name} {ratio['mean']:.2f} [{ratio['ci95'][0]:.2f}, {ratio['ci95'][1]:.2f}]")
     wins_cons = figures["vs"].get(bm.REFERENCE_POLICY, {})
     copies = [n for n, f in figures["vs"].items() if f["identical"]]
-    line = (f"agent {', '.join(parts)} on the test suite ({description}; geometric mean of the rms velocity "
+    line = (f"{agent} {', '.join(parts)} on the {report['suite']} suite ({description}; geometric mean of the rms velocity "
             f"error ratio, 95 % bootstrap interval); better than {bm.REFERENCE_POLICY} in "
             f"{wins_cons.get('cases_better', 0)} of {wins_cons.get('cases', 0)} cases; "
             + (f"IDENTICAL to {', '.join(copies)}" if copies else "its figures differ from every baseline's"))

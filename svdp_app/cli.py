@@ -38,7 +38,7 @@ def parser(prog: str = PROG) -> argparse.ArgumentParser:
                    help="replace entries of the YAML's zoo entry, values parsed as YAML, e.g. learning_rate=1e-4 "
                         "n_steps=1024 'policy_kwargs=\"dict(net_arch=[32, 32])\"'")
     p.add_argument("--timesteps", type=int, default=None, help="training budget in agent steps (default: YAML)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="training seed (agent, envs; default 0)")
     p.add_argument("--n-envs", type=int, default=None, help="parallel training envs (default: YAML)")
     p.add_argument("--vec-env", choices=("batched", "dummy"), default=None,
                    help="training envs: one batched env (svdp_gym.vector) or N single envs in a DummyVecEnv; the "
@@ -57,7 +57,13 @@ def parser(prog: str = PROG) -> argparse.ArgumentParser:
     p.add_argument("--evaluate", default=None, metavar="PATH|BASELINE",
                    help="evaluate a saved agent (its zip, json or run dir) or a baseline, without training")
     p.add_argument("--benchmark", nargs="+", default=None, metavar="POLICY",
-                   help="run the benchmark suite on these baselines and/or saved agent paths (no training)")
+                   help="run the benchmark suite on these baselines (conservative, high_performance, blended) "
+                        "and/or saved agent paths (no training); with an agent, only the ids of the agents run")
+    p.add_argument("--all-ids", action="store_true",
+                   help="with --benchmark: every id's cases, also those the agents were not trained for (n/a)")
+    p.add_argument("--batched", action="store_true",
+                   help="with --benchmark: all seeds of a case in one batched env (svdp_gym.vector), one "
+                        "predict per period")
     p.add_argument("--compare", action="store_true",
                    help="the test-suite report of the baselines and the shipped agents (no training)")
     p.add_argument("--suite", choices=SUITES, default="test",
@@ -74,9 +80,10 @@ def parser(prog: str = PROG) -> argparse.ArgumentParser:
     p.add_argument("--plot-prefix", default="comparison", help="with --compare: file name prefix of the plots")
     p.add_argument("--episodes", type=int, default=1,
                    help="--evaluate / final own-variant evaluation: episodes (seeds eval-seed, eval-seed+1, ...)")
-    p.add_argument("--eval-seed", type=int, default=0)
+    p.add_argument("--eval-seed", type=int, default=0,
+                   help="--evaluate / final own-variant evaluation: seed of the first episode (default 0)")
     p.add_argument("--no-compare", action="store_true", help="after training, skip the test-suite report")
-    p.add_argument("--no-progress-bar", action="store_true")
+    p.add_argument("--no-progress-bar", action="store_true", help="no progress bar (training and suites)")
     p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     ray = p.add_argument_group(
         "training on Ray (svdp_app.distributed, docs/distributed.md; needs the 'distributed' extra)")
@@ -145,7 +152,8 @@ def _benchmark(args: argparse.Namespace) -> int:
 
     run_policies(check_specs(args.benchmark), Path(args.out) if args.out else default_out_dir(args.suite),
                  args.suite, _episodes_per_case(args), args.suite_cases, args.workers,
-                 progress=not args.no_progress_bar, ray_address=args.ray)
+                 progress=not args.no_progress_bar, ray_address=args.ray, all_ids=args.all_ids,
+                 batched=args.batched)
     return 0
 
 
@@ -222,3 +230,6 @@ def main(argv: list[str] | None = None, prog: str = PROG) -> int:
     except ConfigError as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # the suite runner has cancelled its episodes and terminated its workers
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return 130

@@ -7,9 +7,10 @@
 A policy is a baseline name (``conservative``, ``high_performance``, ``blended``) or the path
 of a saved agent (its zip, json or run directory), built by :func:`agents.resolver.resolve_policy`.
 Each applies to the ids it exists for: ``blended`` to the full id only, an agent to the id it
-was trained on; other cases are n/a. The conservative baseline is always run, since the
-aggregate is relative to it. Writes ``OUT/benchmark.json``, ``benchmark.md`` and
-``benchmark.png`` and prints the table.
+was trained on. With a saved agent among the policies only the cases of the agents' ids run
+(the baselines follow), unless ``all_ids``; other cases are n/a. The conservative baseline is
+always run, since the aggregate is relative to it. Writes ``OUT/benchmark.json``,
+``benchmark.md`` and ``benchmark.png``, prints the table and one verdict line per policy.
 """
 from __future__ import annotations
 
@@ -20,8 +21,10 @@ from typing import Any, Mapping, Sequence
 
 import baselines
 from agents.config import ConfigError
-from agents.job_report import select_cases
+from agents.job_report import select_cases, verdict
 from agents.resolver import RESOLVER
+from agents.store import read_metadata
+from svdp_gym.constants import ENV_IDS
 from svdp_gym import protocol as bm
 
 
@@ -46,15 +49,28 @@ def default_out_dir(suite: str) -> Path:
     return Path("runs") / f"benchmark_{suite}"
 
 
+def agent_directions(specs: Mapping[str, Any]) -> list[str] | None:
+    """The directions the saved agents among ``specs`` were trained on (None: only baselines)."""
+    found = [read_metadata(spec).get("direction") or ENV_IDS.get(read_metadata(spec)["env_id"])
+             for spec in specs.values() if not (isinstance(spec, str) and spec in baselines.available())]
+    return sorted(set(found)) if found else None
+
+
 def run_policies(specs: Mapping[str, Any], out: Path, suite: str = "test", seeds: int | None = None,
                  case_globs: Sequence[str] | None = None, workers: int | None = None, progress: bool = True,
-                 directions: Sequence[str] | None = None, ray_address: str | None = None) -> dict:
+                 directions: Sequence[str] | None = None, ray_address: str | None = None, all_ids: bool = False,
+                 batched: bool = False) -> dict:
     """Run ``specs`` (name -> spec) on the suite (optionally a subset of its cases, see
-    :func:`agents.job_report.select_cases`), write the report into ``out`` and print its tables;
-    returns the report. ``ray_address``: the episodes run as Ray tasks there
-    (:func:`svdp_app.distributed.run_suite_on_ray`, the same report) instead of in a process pool."""
+    :func:`agents.job_report.select_cases`; only the agents' ids unless ``all_ids``), write the
+    report into ``out``, print its tables and the verdicts; returns the report. ``ray_address``:
+    the episodes run as Ray tasks there (:func:`svdp_app.distributed.run_suite_on_ray`, the same
+    report) instead of in a process pool; ``batched``: all seeds of a case as one batched env."""
     if ray_address and workers is not None:
         raise ConfigError("--workers sets the process pool; with --ray the cluster's CPUs run the episodes")
+    if ray_address and batched:
+        raise ConfigError("--batched runs in the process pool; with --ray the episodes are Ray tasks")
+    if not all_ids and directions is None:
+        directions = agent_directions(specs)
     try:
         whole = bm.get_suite(suite, seeds)
     except ValueError as exc:  # a bad suite name or episode count
@@ -67,11 +83,26 @@ def run_policies(specs: Mapping[str, Any], out: Path, suite: str = "test", seeds
 
         report = run_suite_on_ray(dict(specs), the_suite, progress=progress, address=ray_address)
     else:
-        report = bm.run_suite(dict(specs), the_suite, workers=workers, progress=progress, resolver=RESOLVER)
+        report = bm.run_suite(dict(specs), the_suite, workers=workers, progress=progress, resolver=RESOLVER,
+                              batched=batched)
+    description = _description(the_suite, whole)
+    lines = [verdict(report, name, description)[0] for name in specs if name != bm.REFERENCE_POLICY
+             and any(c["metrics"] is not None for c in report["policies"][name]["cases"].values())]
+    report["verdicts"] = lines
     paths = bm.write_report(report, out)
     print(bm.markdown(report))
     print("wrote " + ", ".join(str(p) for p in paths.values()), flush=True)
+    for line in lines:
+        print(line, flush=True)
     return report
+
+
+def _description(chosen: bm.Suite, whole: bm.Suite) -> str:
+    """Which part of the suite ran, for the verdict line."""
+    directions = sorted({c.direction for c in chosen.cases})
+    cases = "all" if len(chosen.cases) == len(whole.cases) else f"{len(chosen.cases)} of the {len(whole.cases)}"
+    episodes = max(len(c.seeds) for c in chosen.cases)
+    return f"{cases} cases, ids {', '.join(directions)}, {episodes} episodes per stochastic case"
 
 
 def parser() -> argparse.ArgumentParser:

@@ -15,5 +15,5 @@ from svdp_gym.protocol.report import (  # noqa: F401
     write_markdown, plot_report, write_report,
 )
 from svdp_gym.protocol.runner import (  # noqa: F401
-    load_resolver, spec_name, named_specs, run_suite,
+    load_resolver, spec_name, named_specs, run_suite, evaluate_policy,
 )

@@ -1,7 +1,11 @@
 """The suite runner: every (policy, case, seed) episode in a process pool, then the report.
 
 Policies are passed as picklable specs and built inside each worker by a resolver, so this
-module imports neither the baselines nor the agents.
+module imports neither the baselines nor the agents; or, with ``resolver=None``, as policy
+objects (a callable ``obs -> action`` or anything with an SB3-style ``predict``), which run in
+this process or in fork workers. ``batched=True`` runs all seeds of a case as one batch
+(:mod:`svdp_gym.protocol.batched`). Ctrl-C cancels the queued episodes and terminates the
+workers before the KeyboardInterrupt goes on.
 """
 from __future__ import annotations
 
@@ -36,10 +40,10 @@ def load_resolver(resolver: str | Callable) -> Callable:
 class _Runner:
     """Runs episodes of (policy, case, seed) tasks; policies resolved once per direction."""
 
-    def __init__(self, cases: Sequence[Case], specs: Sequence[tuple[str, Any]], resolver: str | Callable) -> None:
+    def __init__(self, cases: Sequence[Case], specs: Sequence[tuple[str, Any]], resolver: str | Callable | None) -> None:
         self.cases = tuple(cases)
         self.specs = tuple(specs)
-        self.resolver = load_resolver(resolver)
+        self.resolver = _objects if resolver is None else load_resolver(resolver)
         self._policies: dict[tuple[int, str], Any] = {}
 
     def policy(self, p: int, direction: str) -> Any:
@@ -50,6 +54,18 @@ class _Runner:
                 raise TypeError(f"resolver returned {type(policy).__name__} for {self.specs[p][0]!r}: no predict method")
             self._policies[key] = policy
         return self._policies[key]
+
+    def run_batch(self, p: int, c: int) -> list[tuple[int, int, int, dict | None]]:
+        """All seeds of case ``c`` in one batch (a fresh policy from the resolver, so its state is its own)."""
+        from svdp_gym.protocol.batched import run_case
+
+        case = self.cases[c]
+        policy = self.policy(p, case.direction)
+        if policy is None:
+            return [(p, c, s, None) for s in case.seeds]
+        if self.resolver is not _objects:
+            policy = self.resolver(self.specs[p][1], case.direction)
+        return [(p, c, s, m) for s, m in zip(case.seeds, run_case(policy, case))]
 
     def run(self, p: int, c: int, seed: int) -> tuple[int, int, int, dict | None]:
         import gymnasium as gym
@@ -68,6 +84,13 @@ class _Runner:
         metrics = {k: float(result.metrics.get(k, math.nan)) for k in METRICS if k != "terminated"}
         metrics["terminated"] = float(result.terminated)
         return p, c, seed, metrics
+
+
+def _objects(policy: Any, direction: str) -> Any:
+    """The resolver of policy objects: the object itself (a callable wrapped), on every direction."""
+    from svdp_gym.protocol.batched import as_policy
+
+    return as_policy(policy)
 
 
 _WORKER: _Runner | None = None
@@ -89,9 +112,9 @@ def _init_worker(cases: Sequence[Case], specs: Sequence[tuple[str, Any]], resolv
     _WORKER = _Runner(cases, specs, resolver)
 
 
-def _run_task(task: tuple[int, int, int]) -> tuple[int, int, int, dict | None]:
+def _run_task(task: tuple[int, ...]) -> list[tuple[int, int, int, dict | None]]:
     assert _WORKER is not None, "worker not initialised"
-    return _WORKER.run(*task)
+    return _WORKER.run_batch(*task) if len(task) == 2 else [_WORKER.run(*task)]
 
 
 def spec_name(spec: Any) -> str:
@@ -132,11 +155,11 @@ class _Progress:
             except ImportError:
                 pass
 
-    def update(self) -> None:
-        self.done += 1
+    def update(self, n: int = 1) -> None:
+        self.done += n
         if self.bar is not None:
-            self.bar.update(1)
-        elif self.enabled and (self.done == self.total or self.done % max(1, self.total // 20) == 0):
+            self.bar.update(n)
+        elif self.enabled and (self.done == self.total or self.done % max(1, self.total // 20) < n):
             print(f"{self.label}: {self.done}/{self.total} episodes", file=sys.stderr, flush=True)
 
     def close(self) -> None:
@@ -145,16 +168,19 @@ class _Progress:
 
 
 def run_suite(policy_specs: Mapping[str, Any] | Sequence[Any], suite: str | Suite = "test", seeds: int | None = None,
-              workers: int | None = None, progress: bool = True, *, resolver: str | Callable,
-              reference: str = REFERENCE_POLICY, n_resamples: int = BOOTSTRAP_RESAMPLES) -> dict:
+              workers: int | None = None, progress: bool = True, *, resolver: str | Callable | None,
+              reference: str = REFERENCE_POLICY, n_resamples: int = BOOTSTRAP_RESAMPLES, batched: bool = False) -> dict:
     """Evaluate every policy on every case of ``suite`` and return the report (see :func:`write_json`).
 
     policy_specs: specs (names or paths; the name is the spec, or a path's stem) or a mapping
     name -> spec. ``resolver(spec, direction)`` (a module-level callable or its import string
     ``"module:function"``) builds the policy inside each worker, or returns None where the
-    policy does not apply to that direction (its cases are reported as n/a). seeds: episodes
-    per stochastic case (default 10). workers: processes (default: the available cores; 1 runs
-    in this process). Figures do not depend on ``workers``.
+    policy does not apply to that direction (its cases are reported as n/a). ``resolver=None``:
+    the specs are policy objects (callables ``obs -> action`` or objects with ``predict``) that
+    apply to every case; they run in this process or in fork workers (no pickling). seeds:
+    episodes per stochastic case (default 10). workers: processes (default: the available
+    cores; 1 runs in this process). batched: all seeds of a case as one batched env, one
+    ``predict`` per period. Figures depend on neither ``workers`` nor ``batched``.
     """
     named = named_specs(policy_specs)
     if isinstance(suite, Suite):
@@ -167,39 +193,104 @@ def run_suite(policy_specs: Mapping[str, Any] | Sequence[Any], suite: str | Suit
     n_workers = cores if workers is None else workers
     if isinstance(n_workers, bool) or not isinstance(n_workers, int) or n_workers < 1:
         raise ValueError(f"workers must be an integer >= 1 or None, got {workers!r}")
+    if not isinstance(batched, bool):
+        raise TypeError(f"batched must be True or False, got {batched!r}")
+    import multiprocessing
+
+    if resolver is None:
+        for name, spec in named:
+            _objects(spec, "")  # TypeError now on something that is no policy
+        if n_workers > 1 and "fork" not in multiprocessing.get_all_start_methods():
+            raise ValueError("policy objects (resolver=None) run in fork workers, which this platform lacks: "
+                             "pass workers=1 or a resolver")
+    else:
+        load_resolver(resolver)  # fail here, not in every worker
     cases = the_suite.cases
     # longest episodes first, so the pool does not end on one long straggler
-    tasks = sorted(((p, c, s) for p in range(len(named)) for c, case in enumerate(cases) for s in case.seeds),
-                   key=lambda t: -cases[t[1]].periods)
+    tasks: list[tuple[int, ...]]
+    if batched:
+        tasks = sorted(((p, c) for p in range(len(named)) for c in range(len(cases))),
+                       key=lambda t: -cases[t[1]].periods * len(cases[t[1]].seeds))
+    else:
+        tasks = sorted(((p, c, s) for p in range(len(named)) for c, case in enumerate(cases) for s in case.seeds),
+                       key=lambda t: -cases[t[1]].periods)
     results: dict[tuple[int, int, int], dict | None] = {}
     label = f"{the_suite.name} suite"
+    total = len(named) * the_suite.episodes()
     if n_workers == 1:
         runner = _Runner(cases, named, resolver)
-        bar = _Progress(len(tasks), label, progress)
+        bar = _Progress(total, label, progress)
         try:
             for task in tasks:
-                p, c, s, m = runner.run(*task)
-                results[(p, c, s)] = m
-                bar.update()
+                done = runner.run_batch(*task) if batched else [runner.run(*task)]
+                for p, c, s, m in done:
+                    results[(p, c, s)] = m
+                bar.update(len(done))
         finally:
             bar.close()
     else:
-        load_resolver(resolver)  # fail here, not in every worker
-        import multiprocessing
-
         # fork: workers start at once and scripts need no __main__ guard. This process has built
         # no policy (the workers resolve them), so there are no torch threads to fork, and the
         # progress bar (a tqdm monitor thread) starts after the first submit has forked every worker.
         method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
-        with ProcessPoolExecutor(max_workers=min(n_workers, len(tasks)), mp_context=multiprocessing.get_context(method),
-                                 initializer=_init_worker, initargs=(cases, named, resolver)) as pool:
+        pool = ProcessPoolExecutor(max_workers=min(n_workers, len(tasks)), mp_context=multiprocessing.get_context(method),
+                                   initializer=_init_worker, initargs=(cases, named, resolver))
+        try:
             futures = [pool.submit(_run_task, t) for t in tasks]
-            bar = _Progress(len(tasks), label, progress)
+            bar = _Progress(total, label, progress)
             try:
                 for future in as_completed(futures):
-                    p, c, s, m = future.result()
-                    results[(p, c, s)] = m
-                    bar.update()
+                    done = future.result()
+                    for p, c, s, m in done:
+                        results[(p, c, s)] = m
+                    bar.update(len(done))
             finally:
                 bar.close()
+        except BaseException:  # Ctrl-C or a failed episode: no queued episode starts, no worker outlives us
+            _stop(pool)
+            raise
+        pool.shutdown(wait=True)
     return build_report(the_suite, named, results, reference=reference, n_resamples=n_resamples)
+
+
+def _stop(pool: ProcessPoolExecutor) -> None:
+    """Cancel the pool's queued work and terminate its workers (a SIGINT reaches them too)."""
+    workers = list(getattr(pool, "_processes", {}).values())  # the executor has no public handle on them
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in workers:
+        if process.is_alive():
+            process.terminate()
+    for process in workers:
+        process.join(timeout=5)
+
+
+def evaluate_policy(policy: Any, suite: str | Suite = "validation", env_id: str | None = None,
+                    episodes: int | None = None, cases: Sequence[str] | None = None, *,
+                    others: Mapping[str, Any] | None = None, name: str = "policy", workers: int = 1,
+                    batched: bool = True, progress: bool = False) -> dict:
+    """The suite report of one's own ``policy`` (a callable ``obs -> action`` or an object with an
+    SB3-style ``predict``) on the cases of ``env_id`` (None: every id; a policy acts on one id's
+    observations, so pass its id), ``episodes`` per stochastic case, only the cases whose name
+    matches one of the fnmatch globs ``cases``. ``others``: more policies by name, e.g.
+    ``{"conservative": baselines.make("conservative", "positive")}`` for the ratio column."""
+    import fnmatch
+
+    from svdp_gym.constants import ENV_IDS
+
+    the_suite = suite if isinstance(suite, Suite) else get_suite(suite, episodes)
+    if isinstance(suite, Suite) and episodes is not None:
+        raise ValueError("episodes applies to a named suite; a Suite object carries its own seeds")
+    if env_id is not None and env_id not in ENV_IDS:
+        raise ValueError(f"env_id must be one of {sorted(ENV_IDS)} or None, got {env_id!r}")
+    if isinstance(cases, str):
+        cases = [cases]
+    chosen = tuple(c for c in the_suite.cases if (env_id is None or c.env_id == env_id)
+                   and (not cases or any(fnmatch.fnmatchcase(c.name, g) for g in cases)))
+    if not chosen:
+        raise ValueError(f"cases: no {the_suite.name}-suite case of {env_id or 'any id'} matches {list(cases or [])}; "
+                         f"names look like {the_suite.cases[0].name!r}")
+    import dataclasses
+
+    policies = {name: policy, **dict(others or {})}
+    return run_suite(policies, dataclasses.replace(the_suite, cases=chosen), workers=workers, progress=progress,
+                     resolver=None, batched=batched)
