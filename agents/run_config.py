@@ -162,8 +162,10 @@ def resolve_config(algo: str, env_id: str, cli_kwargs: dict[str, Any] | None = N
         validation=dict(project.get("validation") or {}), test=dict(project.get("test") or {}),
         vec_env=vec_env if vec_env is not None else default_vec_env(algo, env_id, tuple(wrappers)),
     )
-    if config.n_timesteps < 1 or config.n_envs < 1 or config.eval_freq < 1:
-        raise ConfigError("--timesteps, --n-envs and --eval-freq must be >= 1")
+    for option, value in (("--timesteps", config.n_timesteps), ("--n-envs", config.n_envs),
+                          ("--eval-freq", config.eval_freq)):
+        if value < 1:
+            raise ConfigError(f"{option} must be an integer >= 1, got {value}")
     if config.vec_env not in VEC_ENVS:
         raise ConfigError(f"--vec-env must be one of {', '.join(VEC_ENVS)}, got {config.vec_env!r}")
     if config.vec_env == "batched":
