@@ -177,8 +177,9 @@ class AgentPolicy:
     Every ``action_repeat``-th call (counted from each ``episode_start``) asks the model for a
     deterministic action (on the ``observation_keys`` entries, as :class:`ObservationSubset`
     showed them; None: all) and holds it; with a residual baseline the baseline runs every call
-    and the held residual is added as in :class:`ResidualWrapper`. Single observations only
-    (what :func:`svdp_gym.protocol.rollout.rollout` passes).
+    and the held residual is added as in :class:`ResidualWrapper`. One observation (what
+    :func:`svdp_gym.protocol.rollout.rollout` passes) or the (n, obs) batch of envs that started
+    together (:mod:`svdp_gym.protocol.batched`).
     """
 
     def __init__(self, model: Any, action_repeat: int = 1, residual: str | None = None,
@@ -212,9 +213,11 @@ class AgentPolicy:
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         obs = np.asarray(observation, dtype=np.float32)
+        if obs.ndim == 2 and obs.shape[0] > 1:
+            return self._predict_batch(obs, episode_start, deterministic)
         if obs.ndim != 1:
             if obs.shape[0] != 1:
-                raise ValueError("AgentPolicy.predict takes one observation at a time")
+                raise ValueError("AgentPolicy.predict takes one observation or an (n, obs) batch")
             obs = obs[0]
         start = bool(np.any(episode_start)) if episode_start is not None else self._held is None
         if start:
@@ -228,3 +231,20 @@ class AgentPolicy:
             return np.clip(self._held, -1.0, 1.0), None
         base, _ = self.baseline.predict(obs, episode_start=np.array([start]))
         return compose(base, self._held, self.residual_scale), None
+
+    def _predict_batch(self, obs: np.ndarray, episode_start, deterministic: bool):
+        """A batch of envs that started their episodes together (the batched suite): one count for all rows,
+        each row asked of the model one at a time, so that every row gets the single-env action."""
+        n = obs.shape[0]
+        start = bool(np.all(episode_start)) if episode_start is not None else self._held is None
+        if start:
+            self._count = 0
+        if self._count % self.action_repeat == 0 or self._held is None or np.shape(self._held) != (n, 2):
+            seen = obs if self._indices is None else obs[:, self._indices]
+            self._held = np.stack([np.asarray(self.model.predict(row, deterministic=deterministic)[0],
+                                              dtype=np.float32).reshape(2) for row in seen])
+        self._count += 1
+        if self.baseline is None:
+            return np.clip(self._held, -1.0, 1.0), None
+        base, _ = self.baseline.predict(obs, episode_start=np.full(n, start))
+        return np.stack([compose(base[i], self._held[i], self.residual_scale) for i in range(n)]), None

@@ -106,3 +106,16 @@ def test_ctrl_c_stops_the_pool_and_its_workers():
     alive = [pid for pid in children if os.path.exists(f"/proc/{pid}")
              and "Z" not in open(f"/proc/{pid}/stat").read().split()[2]]
     assert not alive
+
+
+@pytest.mark.slow
+def test_a_batched_run_of_a_saved_agent_gives_the_pool_runners_report():
+    from agents.store import shipped_agents
+
+    agent = next(str(p) for p in shipped_agents() if "ppo_residual" in p.name and p.suffix == ".zip")
+    traj = ref.stroke(0.45, 0.37, 0.1, kind="quintic", blend_time_s=0.3, initial_rest_s=0.1, final_dwell_s=0.2)
+    case = bm.Case("negative/tiny/both", "svdp_gym/SvDP-Negative-v0", traj, "both", (2_000_000, 2_000_001))
+    suite = bm.Suite("tiny", "test", (case,))
+    pool = bm.run_suite({"agent": agent}, suite, workers=1, progress=False, resolver=RESOLVER)
+    batched = bm.run_suite({"agent": agent}, suite, workers=1, progress=False, resolver=RESOLVER, batched=True)
+    assert batched == pool
