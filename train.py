@@ -18,7 +18,7 @@ the env id's entry); command-line options override them. Each training run write
 evaluation, the env's episode metrics), ``checkpoints/``, ``model.zip`` + ``model.json``
 (metadata: what ``--evaluate`` needs), ``best_model.zip`` (lowest periodic-evaluation rms
 velocity error among those whose pressure-limit excess is no worse than the residual
-baseline's), ``evaluation.json``, ``comparison.md`` and ``comparison_<direction>_<trajectory>.png``.
+baseline's), ``evaluation.json`` and the test-suite report ``benchmark.json`` / ``.md`` / ``.png``.
 
 User errors (unknown id / algo / baseline, bad kwarg, missing file) print one line to stderr
 and exit with code 2.
