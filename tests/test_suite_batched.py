@@ -61,8 +61,6 @@ def test_own_policy_api_refuses_bad_input():
         bm.run_suite({"p": lambda obs: obs[:2]}, _tiny_suite(), resolver=None, batched="yes")
 
 
-@pytest.mark.xfail(strict=True, reason="the batched env's episodes differ in the last digits in a process that "
-                                       "has not stepped a single env first (reported to the lead)")
 @pytest.mark.slow
 def test_a_batched_run_in_a_fresh_process_gives_the_pool_runners_figures():
     code = textwrap.dedent("""
