@@ -118,12 +118,7 @@ class BatchedResidualVecEnv(SvdpSB3VecEnv):
             self._start[i] = True
 
     def reset(self) -> np.ndarray:
-        if any(self._options):
-            raise ValueError(f"options must be empty (the env takes no reset options), got {self._options}")
-        obs, infos = self.venv.reset(seed=list(self._seeds))
-        self.reset_infos = _per_env(infos, self.num_envs)
-        self._reset_seeds()
-        self._reset_options()
+        obs = super().reset()
         self._reset_baselines(list(range(self.num_envs)))
         self._obs = obs
         return self._seen(obs)
