@@ -75,6 +75,8 @@ def verdict(report: Mapping, agent: str, description: str) -> tuple[str, dict[st
         if name == agent:
             continue
         mine = [c for c in cases if policies[name]["cases"][c]["metrics"] is not None]
+        if not mine:
+            continue  # another agent of another id: no case in common
         ratio = bm.ratio_geomean([(_per_seed(report, agent, c), _per_seed(report, name, c)) for c in mine])
         wins = sum(np.mean(_per_seed(report, agent, c)) < np.mean(_per_seed(report, name, c)) for c in mine)
         same = all(np.allclose(_per_seed(report, agent, c), _per_seed(report, name, c), rtol=1e-9, atol=1e-12)
