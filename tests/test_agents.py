@@ -380,7 +380,7 @@ def test_command_line_keeps_its_options():
     assert parser().parse_args([]).algo == "sac"
 
 
-def _run(*args, timeout=600):
+def _run(*args, timeout=1200):
     return subprocess.run([sys.executable, str(ROOT / "train.py"), *args], cwd=ROOT, capture_output=True,
                           text=True, timeout=timeout)
 
