@@ -442,13 +442,18 @@ def test_unknown_trajectory_name_lists_every_accepted_value():
     assert all(repr(name) in message for name in ("quintic", "ramp", "random")) and "'sine'" in message
 
 
-def test_unknown_kwarg_names_the_accepted_ones_not_the_internal_direction():
+def test_unknown_kwarg_names_the_accepted_ones_in_pythons_words():
+    """A TypeError in Python's words (TorchRL's GymEnv drops ``frameskip`` on exactly that message),
+    naming the accepted keywords; gymnasium.make appends its own kwargs after it."""
     from svdp_gym.env import KWARGS, SvdpEnv
     import inspect
-    with pytest.raises(ValueError) as info:
+    with pytest.raises(TypeError) as info:
         gym.make(POSITIVE, noise=True)
-    message = str(info.value)
-    assert "['noise']" in message and all(name in message for name in KWARGS) and "direction" not in message
+    ours = str(info.value).split(" was raised from the environment creator")[0]
+    assert ours.startswith("SvdpEnv got an unexpected keyword argument 'noise'; it takes ")
+    assert all(name in ours for name in KWARGS) and "direction" not in ours
+    with pytest.raises(TypeError, match="unexpected keyword argument 'frameskip'"):
+        SvdpEnv(frameskip=1)
     signature = [p for p in inspect.signature(SvdpEnv.__init__).parameters if p not in ("self", "unknown")]
     assert tuple(signature) == ("direction", *KWARGS)
 

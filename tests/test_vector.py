@@ -230,7 +230,7 @@ def test_bad_actions_raise_and_leave_the_batch_unchanged(actions, message):
     (dict(autoreset_mode="sometimes"), ValueError, "autoreset_mode must be one of"),
     (dict(render_mode="rgb_array"), ValueError, "render_mode must be None"),
     (dict(action_repeat=0), ValueError, r"action_repeat must be an integer in \[1, 1000\]"),
-    (dict(bogus=1), ValueError, r"unknown keyword argument\(s\) \['bogus'\]"),
+    (dict(bogus=1), TypeError, r"SvdpVectorEnv got an unexpected keyword argument 'bogus'; it takes \['num_envs'"),
 ])
 def test_bad_construction_arguments_are_named(kwargs, error, message):
     with pytest.raises(error, match=message):
@@ -238,7 +238,7 @@ def test_bad_construction_arguments_are_named(kwargs, error, message):
 
 
 def test_make_vec_names_an_unknown_kwarg():
-    with pytest.raises(ValueError, match="trajectroy"):
+    with pytest.raises(TypeError, match="unexpected keyword argument .trajectroy."):
         gym.make_vec(POSITIVE, num_envs=2, trajectroy="ramp")
 
 

@@ -56,17 +56,25 @@ class EnvArguments:
     render_mode: str | None
 
 
+def unexpected_keywords(owner: str, unknown: dict[str, Any], accepted: tuple[str, ...]) -> str:
+    """Python's message for unknown keywords, with the accepted ones named."""
+    names = ", ".join(repr(name) for name in sorted(unknown))
+    noun = "argument" if len(unknown) == 1 else "arguments"
+    return f"{owner} got an unexpected keyword {noun} {names}; it takes {list(accepted)}"
+
+
 def check_arguments(direction: str = "positive", trajectory: Any = "quintic", start: str | None = None,
                     sensor_noise: Any = None, randomize: Any = False, action_repeat: Any = 1, params: Any = None,
                     reward: Any = None, render_mode: str | None = None, conditions: str | None = None,
                     **unknown: Any) -> EnvArguments:
     """The env's keyword arguments (``substeps`` aside, the plant checks it) as :class:`EnvArguments`.
 
-    Raises ValueError / TypeError naming the argument and what it accepts. Unknown keywords
-    raise ValueError (not TypeError, which ``gymnasium.make`` rewrites with its internal kwargs).
+    Raises ValueError / TypeError naming the argument and what it accepts. An unknown keyword
+    raises Python's TypeError, in Python's words, which libraries rely on: TorchRL's ``GymEnv``
+    offers ``frameskip`` and drops it on "unexpected keyword argument 'frameskip'".
     """
     if unknown:
-        raise ValueError(f"unknown keyword argument(s) {sorted(unknown)}; SvdpEnv takes {list(KWARGS)}")
+        raise TypeError(unexpected_keywords("SvdpEnv", unknown, KWARGS))
     if conditions is not None and (not isinstance(conditions, str) or conditions not in CONDITION_PRESETS):
         raise ValueError(f"conditions must be None or one of {sorted(CONDITION_PRESETS)}, got {conditions!r}")
     preset = None if conditions is None else CONDITION_PRESETS[conditions]

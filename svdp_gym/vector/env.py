@@ -24,6 +24,7 @@ from gymnasium.vector.utils import batch_space
 
 from svdp_gym.env import REWARD_TERM_KEYS, SvdpEnv
 from svdp_gym.plant.simulation import DEFAULT_SUBSTEPS
+from svdp_gym.task.arguments import unexpected_keywords
 from svdp_gym.vector import kernel as kn
 from svdp_gym.vector.batch import Batch
 
@@ -62,8 +63,8 @@ class SvdpVectorEnv(VectorEnv):
                  params: Any = None, reward: Any = None, substeps: int = DEFAULT_SUBSTEPS,
                  render_mode: str | None = None, conditions: str | None = None, num_threads: int | None = 1,
                  autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP, **unknown: Any) -> None:
-        if unknown:  # ValueError, as SvdpEnv's (gymnasium.make rewrites a TypeError)
-            raise ValueError(f"unknown keyword argument(s) {sorted(unknown)}; SvdpVectorEnv takes {list(KWARGS)}")
+        if unknown:
+            raise TypeError(unexpected_keywords("SvdpVectorEnv", unknown, KWARGS))
         n = _check_int("num_envs", num_envs, 1, 1_000_000)
         max_threads = numba.config.NUMBA_NUM_THREADS
         self.num_threads = max_threads if num_threads is None else _check_int("num_threads", num_threads, 1,
