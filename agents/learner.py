@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import functools
 import sys
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping, Sequence
@@ -28,7 +29,6 @@ class LinearSchedule:
 
     def __call__(self, progress_remaining: float) -> float:
         return progress_remaining * self.initial
-
 
 
 def wrap(env: gym.Env, wrappers: Sequence[tuple[str, Mapping[str, Any]]]) -> gym.Env:
@@ -95,28 +95,45 @@ def constructor_kwargs(config: RunConfig, env) -> dict[str, Any]:
     return kwargs
 
 
-def build_model(config: RunConfig, env, tensorboard_log: str | Path | None = None) -> BaseAlgorithm:
-    """The SB3 model of ``config.algo`` on ``env`` (CPU)."""
+def build_model(config: RunConfig, env, tensorboard_log: str | Path | None = None, verbose: int = 1) -> BaseAlgorithm:
+    """The SB3 model of ``config.algo`` on ``env`` (CPU); ``verbose`` is SB3's (0: no device line)."""
     kwargs = constructor_kwargs(config, env)
     if tensorboard_log is not None:
         kwargs["tensorboard_log"] = str(tensorboard_log)
     try:
         return algo_class(config.algo)(config.hyperparams.get("policy", "MlpPolicy"), env, seed=config.seed,
-                                       device="cpu", verbose=1, **kwargs)
+                                       device="cpu", verbose=verbose, **kwargs)
     except TypeError as exc:
         raise ConfigError(f"bad hyperparameter for {config.algo}: {exc}") from None
 
 
-
-def make_logger(out: Path, tensorboard: str | Path | None = None, run_name: str = "run") -> Logger:
-    """SB3 logger: ``progress.csv`` in ``out``, stdout and, with ``tensorboard``, event files in
+def make_logger(out: Path, tensorboard: str | Path | None = None, run_name: str = "run", *,
+                verbose: bool = False) -> Logger:
+    """SB3 logger: ``progress.csv`` in ``out``, with ``verbose`` SB3's tables on stdout (``--verbose``:
+    off by default, they bury the progress bar) and, with ``tensorboard``, event files in
     ``tensorboard/<run_name>`` (open with ``tensorboard --logdir tensorboard``)."""
-    formats = [CSVOutputFormat(str(out / "progress.csv")), HumanOutputFormat(sys.stdout)]
+    formats: list = [CSVOutputFormat(str(out / "progress.csv"))]
+    if verbose:
+        formats.append(HumanOutputFormat(sys.stdout))
     if tensorboard is not None:
         tb_dir = Path(tensorboard) / run_name
         tb_dir.mkdir(parents=True, exist_ok=True)
         formats.append(TensorBoardOutputFormat(str(tb_dir)))
     return Logger(str(out), formats)
+
+
+def record_rollout(model: BaseAlgorithm) -> None:
+    """Record SB3's ``time/*`` and, once an episode has ended, ``rollout/ep_rew_mean`` / ``ep_len_mean``
+    for the next dump: SB3 itself records them only every ``log_interval`` episodes (SAC, TD3) or
+    rollouts, which a short run may never reach."""
+    elapsed = max((time.time_ns() - model.start_time) / 1e9, sys.float_info.epsilon)
+    model.logger.record("time/fps", int((model.num_timesteps - model._num_timesteps_at_start) / elapsed))
+    model.logger.record("time/time_elapsed", int(elapsed), exclude="tensorboard")
+    model.logger.record("time/total_timesteps", model.num_timesteps, exclude="tensorboard")
+    episodes = list(model.ep_info_buffer or ())
+    if episodes:
+        model.logger.record("rollout/ep_rew_mean", float(np.mean([e["r"] for e in episodes])))
+        model.logger.record("rollout/ep_len_mean", float(np.mean([e["l"] for e in episodes])))
 
 
 def extra_callbacks(config: RunConfig) -> list[BaseCallback]:

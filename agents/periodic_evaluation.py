@@ -12,6 +12,8 @@ from stable_baselines3.common.callbacks import BaseCallback
 import baselines
 from svdp_gym import protocol as bm
 
+from .learner import record_rollout
+from .learning_curve import plot_learning_curve
 from .residual import AgentPolicy
 from .run_config import RunConfig
 from .validation_sample import better_checkpoint, sample_episodes, summarise_sample, validation_sample
@@ -26,6 +28,11 @@ class PeriodicEvaluation(BaseCallback):
     without a termination that exceed the pressure limit no more than ``limit_ref`` (the
     residual baseline's figures on the same sample, for plain RL the better thesis set's:
     :func:`agents.validation_sample.limit_reference`, :func:`~agents.validation_sample.better_checkpoint`).
+
+    Each evaluation also records SB3's ``time/fps`` and ``rollout/*`` (:func:`agents.learner.record_rollout`:
+    a short run has them too), redraws ``learning_curve.png`` from the CSV
+    (:mod:`agents.learning_curve`) and, with ``verbose``, prints one line: the agent steps, the
+    ratio to the conservative set and the best so far (the default output beside the progress bar).
 
     ``reference``: the conservative baseline's episodes on the sample (computed at the first
     evaluation when not given), for the ratio column.
@@ -47,6 +54,8 @@ class PeriodicEvaluation(BaseCallback):
         self.sample = validation_sample(config)
         self.reference = reference
         self.best = math.inf
+        self.best_at: tuple[int, float] | None = None
+        """(agent steps, ratio) of the evaluation kept as ``best_model.zip``."""
         self.last = 0
         self.t0 = time.time()
         self.case_names = [c.name for c in self.sample.cases]
@@ -80,6 +89,7 @@ class PeriodicEvaluation(BaseCallback):
         best = better_checkpoint(m, self.best, self.limit_ref)
         if best:
             self.best = m["rms_velocity_error_geomean_mm_s"]
+            self.best_at = (self.num_timesteps, m["rms_velocity_error_ratio"])
             self.model.save(self.out / "best_model.zip")
         with open(self.path, "a", newline="") as f:
             csv.writer(f).writerow([self.num_timesteps, round(time.time() - self.t0, 1),
@@ -87,10 +97,14 @@ class PeriodicEvaluation(BaseCallback):
         for k in self.logged:
             self.logger.record(f"eval/{k}", m.get(k, math.nan))
         self.logger.record("eval/wall_s", round(time.time() - t0, 1))
+        record_rollout(self.model)
         self.logger.dump(self.num_timesteps)
+        plot_learning_curve(self.path, title=self.config.label)
         if self.verbose:
-            print(f"validation sample at {self.num_timesteps} steps: rms v err / conservative "
-                  f"{m['rms_velocity_error_ratio']:.3f} (geo. mean {m['rms_velocity_error_geomean_mm_s']:.2f} mm/s, "
-                  f"{len(self.case_names)} cases){' new best' if best else ''} ({time.time() - t0:.0f} s)", flush=True)
+            kept = (f"best so far {self.best_at[1]:.3f} at {self.best_at[0]} steps" if self.best_at is not None
+                    else "no best yet (pressure limit above the reference's)")
+            print(f"eval at {self.num_timesteps} steps: rms v err / conservative {m['rms_velocity_error_ratio']:.3f} "
+                  f"on the validation sample ({len(self.case_names)} cases), {kept}"
+                  f"{' (new best)' if best else ''}; {time.time() - t0:.0f} s", flush=True)
         return m
 

@@ -3,7 +3,7 @@
 A run folder (:mod:`agents.run_folder`) holds ``config.yaml``, ``command.txt``, ``seed.txt``,
 ``progress.csv`` (SB3 logger), ``evaluations.csv`` (:class:`PeriodicEvaluation` on a fixed
 sample of the validation suite), ``checkpoints/``, ``model.zip`` + ``model.json``,
-``best_model.zip`` + ``best_model.json`` and ``evaluation.json``; :func:`run_job` adds the
+``best_model.zip`` + ``best_model.json``, ``learning_curve.png`` and ``evaluation.json``; :func:`run_job` adds the
 test-suite report (``benchmark.json``, ``benchmark.md``, ``benchmark.png``).
 
 The protocol of :mod:`svdp_gym.protocol`: training draws its references and plant from the
@@ -38,14 +38,15 @@ from .validation_sample import limit_reference, sample_episodes, validation_samp
 
 
 def train(config: RunConfig, out: Path, *, progress_bar: bool = True, command: Sequence[str] | None = None,
-          tensorboard: str | Path | None = None) -> dict[str, Any]:
-    """Train, save ``model.zip`` / ``model.json`` (and ``best_model.json``); returns the metadata."""
+          tensorboard: str | Path | None = None, verbose: bool = False) -> dict[str, Any]:
+    """Train, save ``model.zip`` / ``model.json`` (and ``best_model.json``); returns the metadata.
+    ``verbose``: SB3's logger tables on stdout too (else the progress bar and one line per evaluation)."""
     write_run_files(config, out, command if command is not None else [sys.executable, *sys.argv])
     print(f"run dir: {out}\nconfig: {json.dumps(plain(config))}", flush=True)
     t0 = time.time()
     env = training_vec_env(config)
-    model = build_model(config, env, tensorboard)
-    model.set_logger(make_logger(out, tensorboard, out.name))
+    model = build_model(config, env, tensorboard, verbose=int(verbose))
+    model.set_logger(make_logger(out, tensorboard, out.name, verbose=verbose))
     sample = validation_sample(config)
     print(f"validation sample ({len(sample.cases)} cases, {sample.episodes()} episodes per evaluation, every "
           f"{config.eval_freq} agent steps): {', '.join(c.name for c in sample.cases)}", flush=True)
@@ -66,13 +67,13 @@ def run_job(config: RunConfig, out: Path | None = None, *, episodes: int = 1, ev
             compare_after: bool = True, progress_bar: bool = True, threads: int = 1,
             command: Sequence[str] | None = None, tensorboard: str | Path | None = None,
             test_seeds: int | None = None, test_cases: Sequence[str] | None = None,
-            workers: int | None = None) -> Path:
+            workers: int | None = None, verbose: bool = False) -> Path:
     """Train, evaluate on the run's own variant and (unless ``compare_after`` is False) report the
     selected model (``best_model.zip``, else ``model.zip``) on the test subset; the run folder."""
     torch.set_num_threads(threads)
     out = Path(out) if out else default_run_dir(config)
     t0 = time.time()
-    train(config, out, progress_bar=progress_bar, command=command, tensorboard=tensorboard)
+    train(config, out, progress_bar=progress_bar, command=command, tensorboard=tensorboard, verbose=verbose)
     evaluate_run(config, out, episodes, eval_seed)
     if compare_after:
         report_on_test_suite(config, out, selected_model(out), seeds=test_seeds, case_globs=test_cases, workers=workers,

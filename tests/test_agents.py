@@ -429,7 +429,7 @@ def test_benchmark_command_writes_the_suite_report(tmp_path):
     import train
 
     out = tmp_path / "b"
-    assert train.main(["--benchmark", "high_performance", "--suite", "validation", "--seeds", "1", "--suite-cases",
+    assert train.main(["--benchmark", "high_performance", "--suite", "validation", "--suite-episodes", "1", "--suite-cases",
                        "positive/quintic_0.9x/nominal", "--out", str(out), "--workers", "1",
                        "--no-progress-bar"]) == 0
     report = json.loads((out / "benchmark.json").read_text())
@@ -508,7 +508,9 @@ def test_evaluate_a_baseline_on_a_variant(capsys):
     (["--evaluate", "does/not/exist.zip"], "no saved agent"),
     (["--evaluate", "conservative", "--env", "foo/Bar-v0"], "unknown env id"),
     (["--benchmark", "no_such_policy"], "neither a baseline"),
-    (["--benchmark", "conservative", "--seeds", "0,1"], "episodes per stochastic case"),
+    (["--benchmark", "conservative", "--seeds", "3"], "are --suite-episodes N"),
+    (["--compare", "--seeds", "0,1"], "are --suite-episodes N"),
+    (["--benchmark", "conservative", "--suite-episodes", "0"], "--suite-episodes must be an integer >= 1, got 0"),
     (["--benchmark", "conservative", "--suite-cases", "nowhere/*"], "no test-suite case matches"),
     (["--benchmark", "conservative", "--compare"], "exclusive"),
     (["--compare", "--env-kwargs", "sensor_noise=true"], "suite's own conditions"),
