@@ -12,7 +12,8 @@ in the choice), and writes into ``agents/trained/``:
   selection rule and every seed's validation and test aggregates with their spread;
 - ``<name>/benchmark.json`` (``.md``, ``.png``): the test suite of its direction with the
   conservative and high-performance baselines (and the blend on the full id): the run's own
-  test report restricted to the seed and the baselines where it holds them, else run anew;
+  test report, the chosen seed under ``<name>`` beside the other seeds (``training_seeds``: the
+  targets' every-seed figure), where it holds them, else run anew (the chosen seed only);
 - ``<name>/targets.md`` and ``targets.json``: :mod:`svdp_app.targets` on that report;
 - ``<name>/seeds.md``: the run's summary (every seed's validation and test aggregates).
 
@@ -39,8 +40,9 @@ from . import targets
 from .suite_run import run_policies
 
 SELECTION_RULE = ("the seed with the lowest validation-suite aggregate (geometric mean over the direction's "
-                  "validation cases of the rms velocity error over the conservative set's); the test suite "
-                  "plays no part")
+                  "validation cases of the rms velocity error over the conservative set's), each seed's checkpoint "
+                  "chosen on the periodic validation sample within the better thesis set's 25 bar figures; the "
+                  "validation suite has its own trajectories (no test episode); the test suite plays no part")
 
 
 def choose(summary: Mapping[str, Any]) -> dict[str, Any]:
@@ -77,9 +79,11 @@ def _seed_figures(summary: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def _reuse_test_report(run_out: Path, trial: str, name: str, spec: str, baselines: Sequence[str]) -> dict | None:
-    """The run's test report (``OUT/benchmark_test``) restricted to ``trial`` (renamed ``name``)
-    and the direction's baselines, or None where it lacks one of them. The aggregates stay
-    valid: each is the policy's own ratio to the conservative set."""
+    """The run's test report (``OUT/benchmark_test``) with the direction's baselines, ``trial``
+    renamed ``name`` and the run's other seeds under their trial names, listed in
+    ``training_seeds`` (trial -> policy; :mod:`svdp_app.targets`' target 4), or None where it
+    lacks the trial or a baseline. The aggregates stay valid: each is the policy's own ratio
+    to the conservative set."""
     path = run_out / "benchmark_test" / "benchmark.json"
     if not path.is_file():
         return None
@@ -87,7 +91,11 @@ def _reuse_test_report(run_out: Path, trial: str, name: str, spec: str, baseline
     policies = report["policies"]
     if trial not in policies or any(b not in policies for b in baselines):
         return None
-    report["policies"] = {**{b: policies[b] for b in baselines}, name: {**policies[trial], "spec": spec}}
+    others = [p for p in policies if p not in baselines and p != trial]
+    report["policies"] = {**{b: policies[b] for b in baselines}, name: {**policies[trial], "spec": spec},
+                          **{p: policies[p] for p in others}}
+    report["training_seeds"] = {"shipped": name, "policies": {t: (name if t == trial else t)
+                                                              for t in sorted([trial, *others])}}
     report.pop("verdict", None)
     return report
 

@@ -1,44 +1,63 @@
-"""The agents' targets, checked on a benchmark report (docs/agents.md, "Targets").
+"""Issue 19's six targets, judged on a benchmark report (docs/agents.md, "Targets").
 
     python -m svdp_app.targets agents/trained/<agent>/benchmark.json
-    python -m svdp_app.targets runs/x/benchmark.json --agent agent --markdown
+    python -m svdp_app.targets runs/<main job>/benchmark.json      # also target 6
 
-Per direction of the report, the agent against the conservative baseline and against the
-high-performance one (``blended`` on the full id, ``high_performance`` elsewhere):
+Per direction of the report, with ``hp`` the high-performance set (the blend on the full id,
+thesis section 7.4) and, per case, the *better* thesis set: of conservative and ``hp`` the one
+with the lower mean rms velocity error (target 1) or with less time above 25 bar, then the
+smaller maximum excess (target 2):
 
-1. lower mean rms velocity error than conservative in every case;
-2. lower than high-performance on the aggregate of the cases with sensor noise
-   (``sensor_noise`` and ``both``), and at most 1.5 times its error on every nominal case;
-   the stretch goal: lower on the nominal aggregate too;
-3. no more mean time above 25 bar than high-performance in any case;
-4. no more mean valve-throttled energy than high-performance's plus 50 % in any case.
+1. in every case the agent's mean rms velocity error is below the better set's; stretch: the
+   geometric mean over cases of agent / better set at most :data:`STRETCH_RATIO`;
+2. in every case no more time above 25 bar than the better set and no larger maximum excess;
+3. in every case throttled energy (valve and relief) at most ``hp``'s plus :data:`ENERGY_MARGIN_J`;
+4. every training seed (``report["training_seeds"]``, what :mod:`svdp_app.ship` writes) beats
+   conservative in every case;
+5. at rest: rms position error over the dwells at most conservative's, and no termination
+   (end stop) in a case where conservative has none;
+6. the main job (``python train.py`` on its defaults) beats conservative in every case and ran,
+   training plus its test suite, in under :data:`JOB_WALL_S` s (its run folder's files).
 
-Aggregates are geometric means over cases of the ratio of mean rms velocity errors, with the
-stratified bootstrap of :func:`svdp_gym.protocol.ratio_geomean` (pairs by seed). Only reads
-the report: which suite it comes from is the caller's business (the README's figures are the
-test suite's).
+A target whose figures the report lacks is "not judged" (``met`` None), with a note: the suite
+reports neither the relief valve's energy nor a dwell-only position error today, so targets 3
+and 5 are judged on what it has. Aggregates are geometric means of the ratio of mean rms
+velocity errors, with the stratified bootstrap of :func:`svdp_gym.protocol.ratio_geomean`
+(pairs by seed); the interval over training seeds is the bootstrap of the seeds' aggregates.
+Only reads the report: which suite it comes from is the caller's business.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import shlex
 import sys
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
+import numpy as np
+
 from svdp_gym import protocol as bm
 from svdp_gym.constants import ENV_IDS
 
-NOMINAL_FACTOR = 1.5
-"""Target 2: the agent's rms velocity error at most this times high-performance's on each nominal case."""
-ENERGY_FACTOR = 1.5
-"""Target 4: the agent's valve-throttled energy at most this times high-performance's in each case."""
-NOISY_CONDITIONS = ("sensor_noise", "both")
+STRETCH_RATIO = 0.5
+"""Target 1's stretch: the aggregate over cases of agent / case-by-case better set at most this."""
+ENERGY_MARGIN_J = 1.0
+"""Target 3: throttled energy per episode at most the HP set's plus this [J]."""
+JOB_WALL_S = 600.0
+"""Target 6: the main job's wall time (training and its test suite) below this [s]."""
 VELOCITY = "rms_velocity_error_mm_s"
+THROTTLED = ("valve_throttled_energy_j", "relief_throttled_energy_j")
+"""Target 3's energies; the suite reports the first only today."""
+DWELL_POSITION = "rms_dwell_position_error_mm"
+"""Target 5's figure, once the suite reports it."""
+LIMIT_TOL_S, LIMIT_TOL_BAR = 1e-9, 1e-6
+"""Rounding allowed on target 2 (as the checkpoint selection's)."""
+BASELINES = ("conservative", "high_performance", "blended")
 
 
 def high_performance_of(direction: str) -> str:
-    """The comparator of target 2-4: the blend on the full id (thesis section 7.4), else the HP set."""
+    """The HP comparator: the blend on the full id (thesis section 7.4), else the HP set."""
     return "blended" if direction == "full" else "high_performance"
 
 
@@ -46,12 +65,16 @@ def _direction(report: Mapping, case: str) -> str:
     return ENV_IDS[report["cases"][case]["env_id"]]
 
 
-def _per_seed(report: Mapping, policy: str, case: str, metric: str) -> list[float]:
-    return [e[metric] for e in report["policies"][policy]["cases"][case]["episodes"]]
+def _episodes(report: Mapping, policy: str, case: str) -> list[dict]:
+    return report["policies"][policy]["cases"][case]["episodes"]
+
+
+def _per_seed(report: Mapping, policy: str, case: str, metric: str = VELOCITY) -> list[float]:
+    return [e[metric] for e in _episodes(report, policy, case)]
 
 
 def _mean(report: Mapping, policy: str, case: str, metric: str) -> float:
-    return report["policies"][policy]["cases"][case]["metrics"][metric]["mean"]
+    return float(np.mean(_per_seed(report, policy, case, metric)))
 
 
 def _applies(report: Mapping, policy: str, case: str) -> bool:
@@ -59,72 +82,130 @@ def _applies(report: Mapping, policy: str, case: str) -> bool:
     return bool(entry) and entry.get("metrics") is not None
 
 
-def _geomean(report: Mapping, agent: str, other: str, cases: Sequence[str]) -> dict | None:
-    pairs = [(_per_seed(report, agent, c, VELOCITY), _per_seed(report, other, c, VELOCITY)) for c in cases]
+def _has(report: Mapping, policy: str, cases: Sequence[str], metric: str) -> bool:
+    return all(metric in e for c in cases for e in _episodes(report, policy, c))
+
+
+def _terminated(report: Mapping, policy: str, case: str) -> bool:
+    return any(e["terminated"] > 0 for e in _episodes(report, policy, case))
+
+
+def _geomean(report: Mapping, agent: str, others: Mapping[str, str], cases: Sequence[str]) -> dict | None:
+    """Geometric mean over ``cases`` of agent / ``others[case]``, paired by seed; None without cases."""
+    pairs = [(_per_seed(report, agent, c), _per_seed(report, others[c], c)) for c in cases]
     return bm.ratio_geomean(pairs) if pairs else None
 
 
-def check_direction(report: Mapping, agent: str, direction: str) -> dict[str, Any]:
-    """The four targets for ``agent`` on the report's cases of ``direction``."""
-    hp = high_performance_of(direction)
+def training_seeds(report: Mapping) -> dict[str, str]:
+    """Training seed -> its policy in the report (the shipped one under the agent's name); {} if none."""
+    return dict(report.get("training_seeds", {}).get("policies", {}))
+
+
+def agent_names(report: Mapping) -> list[str]:
+    """The report's policies that are neither baselines nor the other training seeds of the agent."""
+    seeds = training_seeds(report)
+    shipped = report.get("training_seeds", {}).get("shipped")
+    return [p for p in report["policies"] if p not in BASELINES and (p not in seeds.values() or p == shipped)]
+
+
+def _seed_target(report: Mapping, agent: str, cases: Sequence[str]) -> dict[str, Any]:
+    """Target 4, and each seed's aggregate against conservative with the interval over seeds."""
+    seeds = training_seeds(report)
+    if not seeds or agent not in seeds.values():
+        return {"met": None, "note": "the report holds no training seeds of this agent (svdp_app.ship writes them)"}
+    ref = {c: bm.REFERENCE_POLICY for c in cases}
+    per = {}
+    for seed, policy in seeds.items():
+        mine = [c for c in cases if _applies(report, policy, c)]
+        per[seed] = {"policy": policy, "cases_beaten": sum(_mean(report, policy, c, VELOCITY)
+                                                          < _mean(report, bm.REFERENCE_POLICY, c, VELOCITY)
+                                                          for c in mine),
+                     "cases": len(mine), "vs_conservative": _geomean(report, policy, ref, mine)["mean"]}
+    values = [p["vs_conservative"] for p in per.values()]
+    lo, hi = bm.bootstrap_ci(values)
+    worst = max(per, key=lambda s: per[s]["vs_conservative"])
+    return {"met": all(p["cases_beaten"] == p["cases"] == len(cases) for p in per.values()), "per_seed": per,
+            "worst_seed": worst, "over_seeds": {"mean": float(np.mean(values)), "ci95": [lo, hi], "n": len(values)}}
+
+
+def _job_target(report: Mapping, rows: Sequence[Mapping], job: Mapping | None) -> dict[str, Any]:
+    """Target 6 from the main job's run folder (:func:`read_job`); not judged for any other report."""
+    if not job or not job.get("default"):
+        return {"met": None, "note": "not a report of the main job (python train.py on its defaults)"}
+    beaten = sum(r["beats_conservative"] for r in rows)
+    return {"met": beaten == len(rows) and job["wall_s"] < JOB_WALL_S, "cases_beaten": beaten, "cases": len(rows),
+            "wall_s": job["wall_s"]}
+
+
+def check_direction(report: Mapping, agent: str, direction: str, job: Mapping | None = None) -> dict[str, Any]:
+    """The six targets for ``agent`` on the report's cases of ``direction``."""
+    hp, cons = high_performance_of(direction), bm.REFERENCE_POLICY
     cases = [c for c in report["cases"] if _direction(report, c) == direction
-             and all(_applies(report, p, c) for p in (agent, bm.REFERENCE_POLICY, hp))]
+             and all(_applies(report, p, c) for p in (agent, cons, hp))]
     if not cases:
-        raise ValueError(f"the report has no {direction} case where {agent!r}, {bm.REFERENCE_POLICY!r} and "
-                         f"{hp!r} all ran")
-    condition = {c: report["cases"][c]["condition"] for c in cases}
-    rows = []
+        raise ValueError(f"the report has no {direction} case where {agent!r}, {cons!r} and {hp!r} all ran")
+    energies = [k for k in THROTTLED if all(_has(report, p, cases, k) for p in (agent, hp))]
+    dwell = all(_has(report, p, cases, DWELL_POSITION) for p in (agent, cons))
+    rows, better_v = [], {}
     for c in cases:
-        v = {p: _mean(report, p, c, VELOCITY) for p in (agent, bm.REFERENCE_POLICY, hp)}
-        above = {p: _mean(report, p, c, "time_above_limit_s") for p in (agent, hp)}
-        valve = {p: _mean(report, p, c, "valve_throttled_energy_j") for p in (agent, hp)}
+        v = {p: _mean(report, p, c, VELOCITY) for p in (agent, cons, hp)}
+        better_v[c] = min((cons, hp), key=lambda p: v[p])
+        limit = {p: (_mean(report, p, c, "time_above_limit_s"), max(_per_seed(report, p, c, "max_limit_excess_bar")))
+                 for p in (agent, cons, hp)}
+        better_l = min((cons, hp), key=lambda p: limit[p])
+        energy = {p: sum(_mean(report, p, c, k) for k in energies) for p in (agent, hp)}
+        rest = {p: _mean(report, p, c, DWELL_POSITION if dwell else "rms_position_error_mm") for p in (agent, cons)}
         rows.append({
-            "case": c, "condition": condition[c],
-            "rms_velocity_error_mm_s": {"agent": v[agent], "conservative": v[bm.REFERENCE_POLICY], "hp": v[hp]},
+            "case": c, "condition": report["cases"][c]["condition"], "thesis": report["cases"][c].get("thesis", False),
+            "rms_velocity_error_mm_s": {"agent": v[agent], "conservative": v[cons], "hp": v[hp]},
             "agent_ci95": report["policies"][agent]["cases"][c]["metrics"][VELOCITY]["ci95"],
-            "beats_conservative": v[agent] < v[bm.REFERENCE_POLICY],
-            "ratio_to_hp": v[agent] / v[hp],
-            "time_above_limit_s": {"agent": above[agent], "hp": above[hp]},
-            "limit_ok": above[agent] <= above[hp],
-            "valve_throttled_energy_j": {"agent": valve[agent], "hp": valve[hp]},
-            "energy_ok": valve[agent] <= ENERGY_FACTOR * valve[hp],
+            "better": better_v[c], "ratio_to_better": v[agent] / v[better_v[c]],
+            "beats_conservative": v[agent] < v[cons], "beats_better": v[agent] < v[better_v[c]],
+            "limit_baseline": better_l,
+            "time_above_limit_s": {"agent": limit[agent][0], "baseline": limit[better_l][0]},
+            "max_limit_excess_bar": {"agent": limit[agent][1], "baseline": limit[better_l][1]},
+            "limit_ok": limit[agent][0] <= limit[better_l][0] + LIMIT_TOL_S
+            and limit[agent][1] <= limit[better_l][1] + LIMIT_TOL_BAR,
+            "throttled_energy_j": {"agent": energy[agent], "hp": energy[hp]},
+            "energy_ok": energy[agent] <= energy[hp] + ENERGY_MARGIN_J,
+            "rest_position_error_mm": {"agent": rest[agent], "conservative": rest[cons]},
+            "rest_ok": rest[agent] <= rest[cons],
+            "terminated": {"agent": _terminated(report, agent, c), "conservative": _terminated(report, cons, c)},
         })
-    noisy = [c for c in cases if condition[c] in NOISY_CONDITIONS]
-    nominal = [c for c in cases if condition[c] == "nominal"]
-    noisy_agg = _geomean(report, agent, hp, noisy)
-    nominal_agg = _geomean(report, agent, hp, nominal)
-    worst_nominal = max((r for r in rows if r["condition"] == "nominal"), key=lambda r: r["ratio_to_hp"], default=None)
+    agg = {key: _geomean(report, agent, better_v, sub) for key, sub in
+           (("all", cases), ("held_out", [r["case"] for r in rows if not r["thesis"]]),
+            ("thesis", [r["case"] for r in rows if r["thesis"]]))}
+    new_terminations = [r["case"] for r in rows if r["terminated"]["agent"] and not r["terminated"]["conservative"]]
+    worst = max(rows, key=lambda r: r["ratio_to_better"])
     targets = {
-        "beat_conservative_every_case": {
-            "met": all(r["beats_conservative"] for r in rows),
-            "cases_beaten": sum(r["beats_conservative"] for r in rows), "cases": len(rows),
-            "vs_conservative": _geomean(report, agent, bm.REFERENCE_POLICY, cases)},
-        "beat_hp_on_noise_aggregate": {"met": noisy_agg is not None and noisy_agg["mean"] < 1.0,
-                                       "ratio": noisy_agg, "cases": len(noisy)},
-        "within_1.5x_hp_every_nominal_case": {
-            "met": all(r["ratio_to_hp"] <= NOMINAL_FACTOR for r in rows if r["condition"] == "nominal"),
-            "worst_case": worst_nominal["case"] if worst_nominal else None,
-            "worst_ratio": worst_nominal["ratio_to_hp"] if worst_nominal else None,
-            "cases_within": sum(r["ratio_to_hp"] <= NOMINAL_FACTOR for r in rows if r["condition"] == "nominal"),
-            "cases": len(nominal)},
-        "stretch_beat_hp_on_nominal_aggregate": {"met": nominal_agg is not None and nominal_agg["mean"] < 1.0,
-                                                 "ratio": nominal_agg, "cases": len(nominal)},
-        "time_above_limit_at_most_hp": {"met": all(r["limit_ok"] for r in rows),
-                                        "cases_ok": sum(r["limit_ok"] for r in rows), "cases": len(rows)},
-        "valve_energy_at_most_hp_plus_50pct": {"met": all(r["energy_ok"] for r in rows),
-                                               "cases_ok": sum(r["energy_ok"] for r in rows), "cases": len(rows)},
+        "1_velocity_below_better_set": {
+            "met": all(r["beats_better"] for r in rows), "cases_ok": sum(r["beats_better"] for r in rows),
+            "cases": len(rows), "vs_better": agg, "worst_case": worst["case"], "worst_ratio": worst["ratio_to_better"],
+            "stretch_met": agg["all"]["mean"] <= STRETCH_RATIO},
+        "2_limit_at_most_better_set": {"met": all(r["limit_ok"] for r in rows),
+                                       "cases_ok": sum(r["limit_ok"] for r in rows), "cases": len(rows)},
+        "3_throttled_energy_at_most_hp_plus_1j": {
+            "met": all(r["energy_ok"] for r in rows) if len(energies) == len(THROTTLED) else None,
+            "cases_ok": sum(r["energy_ok"] for r in rows), "cases": len(rows), "energies": energies,
+            "worst_excess_j": max(r["throttled_energy_j"]["agent"] - r["throttled_energy_j"]["hp"] for r in rows),
+            **({} if len(energies) == len(THROTTLED) else
+               {"note": f"judged on {', '.join(energies)} only: the report lacks "
+                        f"{', '.join(k for k in THROTTLED if k not in energies)}"})},
+        "4_every_seed_beats_conservative": _seed_target(report, agent, cases),
+        "5_holds_at_rest": {
+            "met": (all(r["rest_ok"] for r in rows) and not new_terminations) if dwell
+            else (False if new_terminations else None),
+            "cases_ok": sum(r["rest_ok"] for r in rows), "cases": len(rows), "new_terminations": new_terminations,
+            **({} if dwell else {"note": f"the report lacks {DWELL_POSITION}: whole-window rms position error "
+                                         f"shown instead; only the terminations are judged"})},
+        "6_main_job": _job_target(report, rows, job),
     }
     return {"direction": direction, "agent": agent, "hp": hp, "targets": targets, "cases": rows}
 
 
-def agent_names(report: Mapping) -> list[str]:
-    """The report's policies that are not baselines."""
-    return [p for p in report["policies"] if p not in ("conservative", "high_performance", "blended")]
-
-
-def check(report: Mapping, agent: str | None = None) -> list[dict[str, Any]]:
+def check(report: Mapping, agent: str | None = None, job: Mapping | None = None) -> list[dict[str, Any]]:
     """:func:`check_direction` for every direction where ``agent`` (default: the report's only
-    non-baseline policy) ran."""
+    non-baseline policy) ran; ``job``: :func:`read_job` of the report's run folder."""
     names = agent_names(report)
     if agent is None:
         if len(names) != 1:
@@ -133,57 +214,97 @@ def check(report: Mapping, agent: str | None = None) -> list[dict[str, Any]]:
     if agent not in report["policies"]:
         raise ValueError(f"agent {agent!r} is not in the report (policies: {sorted(report['policies'])})")
     directions = sorted({_direction(report, c) for c in report["cases"] if _applies(report, agent, c)})
-    return [check_direction(report, agent, d) for d in directions]
+    return [check_direction(report, agent, d, job) for d in directions]
+
+
+JOB_OPTIONS = {"--out", "--no-progress-bar", "--tensorboard"}
+"""Options that leave ``python train.py`` the main job (where it writes, what it shows)."""
+
+
+def read_job(folder: str | Path) -> dict[str, Any] | None:
+    """The main-job facts of a training run folder: whether ``command.txt`` is ``train.py`` on
+    its defaults, and the wall time of training (``model.json``) plus the test suite (the
+    report's verdict); None where the folder is not a training run's."""
+    folder = Path(folder)
+    try:
+        words = shlex.split((folder / "command.txt").read_text())
+        meta = json.loads((folder / "model.json").read_text())
+        verdict = json.loads((folder / "benchmark.json").read_text()).get("verdict") or {}
+    except (OSError, ValueError):
+        return None
+    script = next((i for i, w in enumerate(words) if w.endswith("train.py")), None)
+    if script is None:
+        return None
+    options = [w for w in words[script + 1:] if w.startswith("--")]
+    return {"default": all(o.split("=")[0] in JOB_OPTIONS for o in options),
+            "wall_s": float(meta.get("train_wall_s", 0.0)) + float(verdict.get("wall_s", 0.0))}
+
+
+MARK = {True: "met", False: "**missed**", None: "not judged"}
 
 
 def _ratio(stat: Mapping | None) -> str:
     return "n/a" if stat is None else f"{stat['mean']:.3f} [{stat['ci95'][0]:.3f}, {stat['ci95'][1]:.3f}]"
 
 
+def _seed_figure(t: Mapping) -> str:
+    if t["met"] is None:
+        return t["note"]
+    per = "; ".join(f"{s}: {p['cases_beaten']} of {p['cases']}, {p['vs_conservative']:.3f}" for s, p in t["per_seed"].items())
+    return (f"{per} (cases beaten, aggregate vs conservative); over seeds {_ratio(t['over_seeds'])}; "
+            f"worst {t['worst_seed']}")
+
+
 def markdown(result: Mapping) -> str:
-    """The targets of one direction, then the per-case figures, as Markdown."""
+    """The six targets of one direction, then the per-case figures, as Markdown."""
     t, hp = result["targets"], result["hp"]
-    mark = {True: "met", False: "**missed**"}
-    b, n, w = t["beat_conservative_every_case"], t["beat_hp_on_noise_aggregate"], t["within_1.5x_hp_every_nominal_case"]
-    s, lim, e = t["stretch_beat_hp_on_nominal_aggregate"], t["time_above_limit_at_most_hp"], \
-        t["valve_energy_at_most_hp_plus_50pct"]
+    one, two, three, four, five, six = (t[k] for k in sorted(t))
+    agg = one["vs_better"]
     lines = [
-        f"{result['direction']}: {result['agent']} against conservative and {hp}",
-        "",
-        "| target | result | figure |",
-        "|---|---|---|",
-        f"| beat conservative in every case | {mark[b['met']]} | {b['cases_beaten']} of {b['cases']} cases; "
-        f"aggregate {_ratio(b['vs_conservative'])} of conservative |",
-        f"| beat {hp} on the sensor-noise aggregate | {mark[n['met']]} | {_ratio(n['ratio'])} of {hp} "
-        f"({n['cases']} cases) |",
-        f"| within {NOMINAL_FACTOR}x of {hp} on every nominal case | {mark[w['met']]} | {w['cases_within']} of "
-        f"{w['cases']}" + (f"; worst {w['worst_ratio']:.2f}x ({w['worst_case']})" if w["worst_case"] else "") + " |",
-        f"| stretch: beat {hp} on the nominal aggregate | {mark[s['met']]} | {_ratio(s['ratio'])} of {hp} |",
-        f"| time above 25 bar at most {hp}'s | {mark[lim['met']]} | {lim['cases_ok']} of {lim['cases']} cases |",
-        f"| valve-throttled energy at most {hp}'s + 50 % | {mark[e['met']]} | {e['cases_ok']} of {e['cases']} cases |",
-        "",
-        f"| case | rms v err agent [mm/s] | conservative | {hp} | agent / {hp} | s above 25 bar agent / {hp} "
-        f"| valve J agent / {hp} |",
-        "|---|---|---|---|---|---|---|",
+        f"{result['direction']}: {result['agent']} against conservative and {hp} (better set: per case, the lower "
+        f"rms velocity error / the less time above 25 bar)", "",
+        "| target | result | figure |", "|---|---|---|",
+        f"| 1 rms velocity error below the better set in every case | {MARK[one['met']]} | {one['cases_ok']} of "
+        f"{one['cases']}; worst {one['worst_ratio']:.2f}x ({one['worst_case']}) |",
+        f"| 1 stretch: aggregate at most {STRETCH_RATIO}x the better set | {MARK[one['stretch_met']]} | "
+        f"all cases {_ratio(agg['all'])}; held-out {_ratio(agg['held_out'])}; thesis {_ratio(agg['thesis'])} |",
+        f"| 2 time above 25 bar and max excess at most the better set's | {MARK[two['met']]} | {two['cases_ok']} of "
+        f"{two['cases']} |",
+        f"| 3 throttled energy at most {hp}'s + {ENERGY_MARGIN_J:g} J | {MARK[three['met']]} | {three['cases_ok']} of "
+        f"{three['cases']}; worst excess {three['worst_excess_j']:+.2f} J" + (f"; {three['note']}" if "note" in three
+                                                                               else "") + " |",
+        f"| 4 every training seed beats conservative in every case | {MARK[four['met']]} | {_seed_figure(four)} |",
+        f"| 5 at rest: position error at most conservative's, no new termination | {MARK[five['met']]} | "
+        f"{five['cases_ok']} of {five['cases']}; terminations where conservative has none: "
+        f"{', '.join(five['new_terminations']) or 'none'}" + (f"; {five['note']}" if "note" in five else "") + " |",
+        f"| 6 main job beats conservative everywhere, under {JOB_WALL_S:.0f} s | {MARK[six['met']]} | "
+        + (six["note"] if six["met"] is None else f"{six['cases_beaten']} of {six['cases']}; {six['wall_s']:.0f} s")
+        + " |", "",
+        f"| case | rms v err agent [mm/s] | conservative | {hp} | agent / better | s above 25 bar agent / set "
+        f"| max excess [bar] agent / set | throttled J agent / {hp} | rms x err [mm] agent / conservative |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in result["cases"]:
-        v, lo, hi = r["rms_velocity_error_mm_s"], *r["agent_ci95"]
+        v, (lo, hi) = r["rms_velocity_error_mm_s"], r["agent_ci95"]
+        short = {"conservative": "cons.", "high_performance": "HP", "blended": "blend"}
         lines.append(f"| {r['case']} | {v['agent']:.2f} [{lo:.2f}, {hi:.2f}] | {v['conservative']:.2f} | {v['hp']:.2f} "
-                     f"| {r['ratio_to_hp']:.2f} | {r['time_above_limit_s']['agent']:.3f} / "
-                     f"{r['time_above_limit_s']['hp']:.3f} | {r['valve_throttled_energy_j']['agent']:.1f} / "
-                     f"{r['valve_throttled_energy_j']['hp']:.1f} |")
+                     f"| {r['ratio_to_better']:.2f} ({short[r['better']]}) | {r['time_above_limit_s']['agent']:.3f} / "
+                     f"{r['time_above_limit_s']['baseline']:.3f} | {r['max_limit_excess_bar']['agent']:.2f} / "
+                     f"{r['max_limit_excess_bar']['baseline']:.2f} | {r['throttled_energy_j']['agent']:.2f} / "
+                     f"{r['throttled_energy_j']['hp']:.2f} | {r['rest_position_error_mm']['agent']:.2f} / "
+                     f"{r['rest_position_error_mm']['conservative']:.2f} |")
     return "\n".join(lines) + "\n"
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="svdp_app.targets", description=__doc__.split("\n\n")[0])
-    p.add_argument("report", help="a benchmark.json (train.py --benchmark, the main job's run folder)")
+    p.add_argument("report", help="a benchmark.json (a shipped agent's, train.py --benchmark, the main job's run folder)")
     p.add_argument("--agent", default=None, help="the agent's name in the report (default: its only agent)")
     p.add_argument("--json", default=None, help="also write the results to this file")
     args = p.parse_args(argv)
     try:
         report = json.loads(Path(args.report).read_text())
-        results = check(report, args.agent)
+        results = check(report, args.agent, read_job(Path(args.report).parent))
     except (OSError, json.JSONDecodeError, KeyError, ValueError) as exc:
         print(f"svdp_app.targets: error: {exc}", file=sys.stderr)
         return 2

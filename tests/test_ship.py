@@ -53,7 +53,7 @@ def test_ship_takes_the_lowest_validation_ratio_and_writes_the_reports(seeds_run
     report = json.loads((dest / target.stem / "benchmark.json").read_text())
     assert set(report["policies"]) == {target.stem, "conservative", "high_performance"}
     assert len(report["cases"]) == 4  # the quintic's four conditions only
-    assert "beat conservative in every case" in (dest / target.stem / "targets.md").read_text()
+    assert "every training seed beats conservative" in (dest / target.stem / "targets.md").read_text()
     policy, _ = load_agent(target)
     assert policy.action_repeat == 10
 
@@ -84,5 +84,24 @@ def test_the_runs_test_report_is_reused_for_the_chosen_seed(tmp_path):
     assert list(reused["policies"]) == ["conservative", "high_performance", "sac_x"]
     assert reused["policies"]["sac_x"]["spec"] == "agents/trained/sac_x.zip"
     assert reused["policies"]["sac_x"]["aggregate"] == report["policies"]["seed_1"]["aggregate"]
+    assert reused["training_seeds"] == {"shipped": "sac_x", "policies": {"seed_1": "sac_x"}}
     assert ship._reuse_test_report(tmp_path, "seed_1", "x", "x.zip", ["conservative", "blended"]) is None
     assert ship._reuse_test_report(tmp_path, "seed_0", "x", "x.zip", ["conservative"]) is None
+
+
+def test_the_other_seeds_stay_in_the_shipped_report_for_the_every_seed_target(tmp_path):
+    from svdp_app import targets
+    from tests.test_targets import CASES, _report
+
+    worse = {c: (10.5 if c == CASES[0] else 5.0, 0.0, 0.0) for c in CASES}  # seed_0 loses one case
+    report = _report({"conservative": {c: (10.0, 0.0, 0.0) for c in CASES},
+                      "high_performance": {c: (2.0, 0.0, 0.0) for c in CASES},
+                      "seed_0": worse, "seed_1": {c: (1.0, 0.0, 0.0) for c in CASES}})
+    (tmp_path / "benchmark_test").mkdir()
+    (tmp_path / "benchmark_test" / "benchmark.json").write_text(json.dumps(report))
+    reused = ship._reuse_test_report(tmp_path, "seed_1", "sac_x", "sac_x.zip", ["conservative", "high_performance"])
+    assert list(reused["policies"]) == ["conservative", "high_performance", "sac_x", "seed_0"]
+    assert reused["training_seeds"]["policies"] == {"seed_0": "seed_0", "seed_1": "sac_x"}
+    [result] = targets.check(reused)  # the shipped agent is the report's only agent
+    four = result["targets"]["4_every_seed_beats_conservative"]
+    assert result["agent"] == "sac_x" and four["met"] is False and four["worst_seed"] == "seed_0"
