@@ -145,3 +145,47 @@ def end_stop_force(position, velocity, stroke, stiffness, damping):
     if position > stroke:
         return min(-stiffness * (position - stroke) - damping * velocity, 0.0)
     return 0.0
+
+
+@njit(cache=True)
+def free_air_ratio(pressure, air_content_atm, adiabatic_constant, p_atm, pressure_floor):
+    """(epsilon_A, d epsilon_A / d epsilon_A0): eq. (2.19)'s air ratio at ``pressure`` and its
+    slope in the air content, the volume fraction that air coming out of solution takes."""
+    p = max(pressure, pressure_floor)
+    k = (p_atm / p) ** (-1.0 / adiabatic_constant)
+    ratio = 1.0 / ((1.0 - air_content_atm) / air_content_atm * k + 1.0)  # eq. (2.19)
+    return ratio, ratio * ratio * k / (air_content_atm * air_content_atm)
+
+
+@njit(cache=True)
+def equilibrium_free_air(pressure, content_high, content_low, release_pressure, dissolution_pressure):
+    """Free air the oil holds at equilibrium: ``content_low`` at and below ``release_pressure``,
+    ``content_high`` above ``dissolution_pressure`` and a smoothstep between, so that more
+    air stays dissolved the higher the pressure (Henry's law) with a continuous slope."""
+    s = (pressure - release_pressure) / (dissolution_pressure - release_pressure)
+    s = min(max(s, 0.0), 1.0)
+    return content_low + (content_high - content_low) * s * s * (3.0 - 2.0 * s)
+
+
+@njit(cache=True)
+def air_exchange_rate(free_air, equilibrium, release_time_constant, absorption_time_constant):
+    """d(free air)/dt: release toward a higher equilibrium, absorption (slower) toward a lower one."""
+    tau = release_time_constant if equilibrium > free_air else absorption_time_constant
+    return (equilibrium - free_air) / tau
+
+
+CAVITATION_BAND_PA = 2e4
+"""Width above the vapour pressure over which the cavitation floor softens the fluid."""
+CAVITATION_FLOOR_FACTOR = 1e-6
+"""The factor on beta at and below the vapour pressure."""
+
+
+@njit(cache=True)
+def cavitation_factor(pressure, net_inflow, p_atm, vapour_pressure):
+    """Factor on beta while a volume is emptied near the vapour pressure: it falls linearly to 0
+    over CAVITATION_BAND_PA above it (vapour fills the volume instead of the pressure falling),
+    1 while fluid flows in; held at CAVITATION_FLOOR_FACTOR below it (beta must stay > 0 for the
+    ledger's p V / beta), so the absolute pressure sinks below ``vapour_pressure`` only that much slower."""
+    if net_inflow >= 0.0:
+        return 1.0
+    return min(max((pressure + p_atm - vapour_pressure) / CAVITATION_BAND_PA, CAVITATION_FLOOR_FACTOR), 1.0)

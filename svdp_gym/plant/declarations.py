@@ -59,6 +59,11 @@ STATES: tuple[State, ...] = (
     State("X_QR1", "relief_flow_rod_m3_s", "m^3/s", "lagged rod-side relief flow Q_r1", 1e-5),
     State("X_QP4", "spring_check_flow_piston_m3_s", "m^3/s", "lagged flow Q_p4 from V_pP to tank", 1e-5),
     State("X_QR4", "spring_check_flow_rod_m3_s", "m^3/s", "lagged flow Q_r4 from V_rP to tank", 1e-5),
+    # the air-release option's free air (epsilon_A0 of eq. 2.19 as a state; 0 and constant when off)
+    State("X_EP", "free_air_piston", "1", "free air in V_p, referred to p_atm (air-release option)", 1e-3),
+    State("X_ER", "free_air_rod", "1", "free air in V_r, referred to p_atm", 1e-3),
+    State("X_EPP", "free_air_piston_pump", "1", "free air in V_pP, referred to p_atm", 1e-3),
+    State("X_ERP", "free_air_rod_pump", "1", "free air in V_rP, referred to p_atm", 1e-3),
 )
 
 ALGEBRAICS: tuple[Quantity, ...] = (
@@ -91,6 +96,14 @@ ALGEBRAICS: tuple[Quantity, ...] = (
     Quantity("A_EP", "efficiency_piston_pump", "1", "volumetric efficiency of the 28 cc pump"),
     Quantity("A_ER", "efficiency_rod_pump", "1", "volumetric efficiency of the 14.7 cc pump"),
     Quantity("A_DMEQ", "equivalent_mass_slope_kg_m", "kg/m", "dM_eq/dx_p, the slope of the M_eq table"),
+    Quantity("A_VP", "air_release_flow_piston_m3_s", "m^3/s", "volume the air coming out of solution takes in V_p"),
+    Quantity("A_VR", "air_release_flow_rod_m3_s", "m^3/s", "the same in V_r"),
+    Quantity("A_VPP", "air_release_flow_piston_pump_m3_s", "m^3/s", "the same in V_pP"),
+    Quantity("A_VRP", "air_release_flow_rod_pump_m3_s", "m^3/s", "the same in V_rP"),
+    Quantity("A_RP", "air_exchange_rate_piston_1_s", "1/s", "d(free air in V_p)/dt, release > 0"),
+    Quantity("A_RR", "air_exchange_rate_rod_1_s", "1/s", "the same in V_r"),
+    Quantity("A_RPP", "air_exchange_rate_piston_pump_1_s", "1/s", "the same in V_pP"),
+    Quantity("A_RRP", "air_exchange_rate_rod_pump_1_s", "1/s", "the same in V_rP"),
 )
 
 
@@ -155,6 +168,13 @@ PARAMETERS: tuple[Parameter, ...] = (
     # options beyond the thesis, 0 being the thesis' model (docs/model.md, "Model options")
     _field("P_MDT", "mass_derivative_term", "1", "weight of 1/2 M_eq'(x_p) v^2 in the piston equation"),
     _field("P_MLK", "motoring_leakage", "1", "weight of the pumps' leakage law for motoring"),
+    _field("P_ARM", "air_release", "1", "1: free air released and absorbed (docs/lab.md), 0: constant epsilon_A0"),
+    _field("P_EAL", "air_content_low_atm", "1", "free air at equilibrium at and below the release pressure"),
+    _field("P_PREL", "air_release_pressure_pa", "Pa", "gauge pressure at and below which all releasable air is free"),
+    _field("P_PDIS", "air_dissolution_pressure_pa", "Pa", "gauge pressure above which only epsilon_A0 is free"),
+    _field("P_TREL", "air_release_time_constant_s", "s", "time constant of air coming out of solution"),
+    _field("P_TABS", "air_absorption_time_constant_s", "s", "time constant of air dissolving"),
+    _field("P_PVAP", "vapour_pressure_pa", "Pa", "absolute pressure of the cavitation floor"),
 )
 
 STATE_NAMES: tuple[str, ...] = tuple(q.name for q in STATES)
@@ -185,6 +205,10 @@ X_QP1 = _INDEX["X_QP1"]
 X_QR1 = _INDEX["X_QR1"]
 X_QP4 = _INDEX["X_QP4"]
 X_QR4 = _INDEX["X_QR4"]
+X_EP = _INDEX["X_EP"]
+X_ER = _INDEX["X_ER"]
+X_EPP = _INDEX["X_EPP"]
+X_ERP = _INDEX["X_ERP"]
 
 A_QPP = _INDEX["A_QPP"]
 A_QRP = _INDEX["A_QRP"]
@@ -215,6 +239,14 @@ A_FS = _INDEX["A_FS"]
 A_EP = _INDEX["A_EP"]
 A_ER = _INDEX["A_ER"]
 A_DMEQ = _INDEX["A_DMEQ"]
+A_VP = _INDEX["A_VP"]
+A_VR = _INDEX["A_VR"]
+A_VPP = _INDEX["A_VPP"]
+A_VRP = _INDEX["A_VRP"]
+A_RP = _INDEX["A_RP"]
+A_RR = _INDEX["A_RR"]
+A_RPP = _INDEX["A_RPP"]
+A_RRP = _INDEX["A_RRP"]
 
 P_AP = _INDEX["P_AP"]
 P_AR = _INDEX["P_AR"]
@@ -267,6 +299,13 @@ P_X0 = _INDEX["P_X0"]
 P_XD = _INDEX["P_XD"]
 P_MDT = _INDEX["P_MDT"]
 P_MLK = _INDEX["P_MLK"]
+P_ARM = _INDEX["P_ARM"]
+P_EAL = _INDEX["P_EAL"]
+P_PREL = _INDEX["P_PREL"]
+P_PDIS = _INDEX["P_PDIS"]
+P_TREL = _INDEX["P_TREL"]
+P_TABS = _INDEX["P_TABS"]
+P_PVAP = _INDEX["P_PVAP"]
 
 __all__ = [
     "Quantity", "State", "Parameter", "PACKING_KINDS", "STATES", "ALGEBRAICS", "PARAMETERS", "STATE_NAMES",

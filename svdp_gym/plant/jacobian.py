@@ -1,4 +1,4 @@
-"""The Jacobian of the integrator's implicit states, and the dense LU of its 10 x 10 systems.
+"""The Jacobian of the integrator's implicit states, and the dense LU of its 14 x 14 systems.
 
 :data:`IMPLICIT_STATES` are the states the W-method of :mod:`svdp_gym.plant.stepper` integrates;
 :func:`jacobian_into` differentiates the model's right-hand side over them by forward
@@ -11,10 +11,12 @@ import numpy as np
 from numba import njit
 
 from svdp_gym.plant.model import (
-    N_STATES, STATE_SCALE, X_POS, X_PP, X_PPP, X_PR, X_PRP, X_QP1, X_QP4, X_QR1, X_QR4, X_VEL, rhs_into,
+    N_STATES, STATE_SCALE, X_EP, X_EPP, X_ER, X_ERP, X_POS, X_PP, X_PPP, X_PR, X_PRP, X_QP1, X_QP4, X_QR1,
+    X_QR4, X_VEL, rhs_into,
 )
 
-IMPLICIT_STATES = np.array([X_POS, X_VEL, X_PP, X_PR, X_PPP, X_PRP, X_QP1, X_QR1, X_QP4, X_QR4], dtype=np.int64)
+IMPLICIT_STATES = np.array([X_POS, X_VEL, X_PP, X_PR, X_PPP, X_PRP, X_QP1, X_QR1, X_QP4, X_QR4,
+                            X_EP, X_ER, X_EPP, X_ERP], dtype=np.int64)
 """The states the W-method integrates; the rest (servo, spools) follow :func:`svdp_gym.plant.stepper.exact_states`."""
 N_IMPLICIT = IMPLICIT_STATES.shape[0]
 
@@ -33,6 +35,13 @@ def _sparsity() -> np.ndarray:
         X_QR1: (X_PR, X_QR1),
         X_QP4: (X_PPP, X_QP4),
         X_QR4: (X_PRP, X_QR4),
+        # the air-release option's free air (zero rows when it is off); its columns are left
+        # out: the free air changes over 0.1-10 s, so W treats it explicitly (a W-method keeps
+        # its order with any W), and no sixth right-hand side is spent per Jacobian
+        X_EP: (X_PP,),
+        X_ER: (X_PR,),
+        X_EPP: (X_PPP,),
+        X_ERP: (X_PRP,),
     }
     position = {int(state): k for k, state in enumerate(IMPLICIT_STATES)}
     pattern = np.zeros((N_IMPLICIT, N_IMPLICIT), dtype=np.bool_)
@@ -46,6 +55,8 @@ def _colour(pattern: np.ndarray) -> np.ndarray:
     perturbed right-hand side gives all their Jacobian columns at once."""
     colours = -np.ones(pattern.shape[1], dtype=np.int64)
     for j in range(pattern.shape[1]):
+        if not np.any(pattern[:, j]):
+            continue  # a column no row reads is not perturbed (colour -1)
         used = {colours[k] for k in range(j) if np.any(pattern[:, j] & pattern[:, k])}
         colours[j] = next(c for c in range(pattern.shape[1]) if c not in used)
     return colours
@@ -55,12 +66,14 @@ _AT = {int(state): k for k, state in enumerate(IMPLICIT_STATES)}
 I_POS, I_VEL, I_PP, I_PR, I_PPP, I_PRP, I_QP1, I_QR1, I_QP4, I_QR4 = (
     _AT[X_POS], _AT[X_VEL], _AT[X_PP], _AT[X_PR], _AT[X_PPP], _AT[X_PRP], _AT[X_QP1], _AT[X_QR1], _AT[X_QP4],
     _AT[X_QR4])
+I_EP, I_ER, I_EPP, I_ERP = _AT[X_EP], _AT[X_ER], _AT[X_EPP], _AT[X_ERP]
 """Where each state sits among :data:`IMPLICIT_STATES` (the rows and columns of W)."""
 
 JACOBIAN_SPARSITY = _sparsity()
 """Structural non-zeros of d f / d x over :data:`IMPLICIT_STATES` (rows, columns in that order)."""
 JACOBIAN_COLOURS = _colour(JACOBIAN_SPARSITY)
-"""5 colours for 10 states: 5 right-hand-side evaluations per Jacobian."""
+"""5 colours for the 10 states with columns (the free air's are -1): 5 right-hand-side
+evaluations per Jacobian."""
 N_COLOURS = int(JACOBIAN_COLOURS.max()) + 1
 
 
@@ -150,7 +163,7 @@ conductances) falls back to the pivoted dense LU."""
 def w_factor_inplace(a, piv):
     """Factorise W = I - gamma h J (pattern :data:`JACOBIAN_SPARSITY` plus the diagonal) in place.
 
-    The pattern is a tree with the piston at its root: each lagged flow hangs on its volume,
+    The pattern is a tree with the piston at its root: each lagged flow and free air hangs on its volume,
     each pump-side volume on its chamber, both chambers on the piston. Eliminating from the
     leaves to the root (Schur complements on the diagonal, no fill) costs some 30 operations
     instead of the dense LU's 400; the pivots are >= 1 where the valves and pumps act as
@@ -212,6 +225,10 @@ def w_solve_inplace(a, piv, b):
     b[I_QR1] = (b[I_QR1] - a[I_QR1, I_PR] * p_r) / a[I_QR1, I_QR1]
     b[I_QP4] = (b[I_QP4] - a[I_QP4, I_PPP] * p_pp) / a[I_QP4, I_QP4]
     b[I_QR4] = (b[I_QR4] - a[I_QR4, I_PRP] * p_rp) / a[I_QR4, I_QR4]
+    b[I_EP] -= a[I_EP, I_PP] * p_p  # the free air hangs on its pressure (W's diagonal is 1 there)
+    b[I_ER] -= a[I_ER, I_PR] * p_r
+    b[I_EPP] -= a[I_EPP, I_PPP] * p_pp
+    b[I_ERP] -= a[I_ERP, I_PRP] * p_rp
     b[I_POS] = position
     b[I_VEL] = velocity
     b[I_PP] = p_p

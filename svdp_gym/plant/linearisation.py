@@ -21,8 +21,9 @@ from svdp_gym.plant.parameters import SvdpParameters
 if TYPE_CHECKING:
     from svdp_gym.plant.steady import OperatingPoint
 
-FREE_STATES = np.array([i for i in range(md.N_STATES) if i != md.X_POS])
-"""Every state but the position, which an operating point holds frozen."""
+FREE_STATES = np.array([i for i in range(md.N_STATES) if i not in (md.X_POS, md.X_EP, md.X_ER, md.X_EPP, md.X_ERP)])
+"""Every state but the position, which an operating point holds frozen, and the air-release
+option's free air, which changes over seconds and is held like it."""
 
 
 def state_jacobian(x: np.ndarray, u: np.ndarray, model: md.PlantModel | SvdpParameters | None = None,

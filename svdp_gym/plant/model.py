@@ -182,6 +182,36 @@ def algebraic_into(x, u, pv, tabs, alg):
     alg[A_FG] = c.interp_uniform_1d(fg_tab, pv[P_X0], pv[P_XD], position)
     alg[A_FF] = c.friction_force(velocity, pv[P_BVP], pv[P_BVN], pv[P_FC], pv[P_FCS])
     alg[A_FS] = c.end_stop_force(position, velocity, pv[P_L], pv[P_KS], pv[P_DS])
+    for k in range(4):
+        alg[A_VP + k] = 0.0
+        alg[A_RP + k] = 0.0
+    if pv[P_ARM] != 0.0:  # beyond section 2.1.6: free air released and absorbed (docs/lab.md)
+        _air_release_into(x, pv, alg)
+
+
+@njit(cache=True)
+def _air_release_into(x, pv, alg):
+    """The air-release option: beta of eq. (2.17)-(2.19) on each volume's free-air state, the
+    exchange rate toward the equilibrium free air, the volume the released air takes, and the
+    cavitation floor on beta while a volume is emptied near the vapour pressure."""
+    volume_p, volume_r = chamber_volumes(x[X_POS], pv)
+    volumes = (volume_p, volume_r, pv[P_VPP], pv[P_VPR])
+    velocity = x[X_VEL]
+    inflows = (alg[A_QPP] + alg[A_QP2] - alg[A_QPV] - alg[A_QP1] - alg[A_QPL] - pv[P_AP] * velocity,
+               -alg[A_QRP] + alg[A_QR2] - alg[A_QRV] - alg[A_QR1] - alg[A_QRL] + pv[P_AR] * velocity,
+               alg[A_QP3] - alg[A_QPP] - alg[A_QP4] - alg[A_QP2],
+               alg[A_QR3] + alg[A_QRP] - alg[A_QR4] - alg[A_QR2])
+    for k in range(4):
+        p = x[X_PP + k]
+        air = max(x[X_EP + k], 1e-6)
+        equilibrium = c.equilibrium_free_air(p, pv[P_EA0], pv[P_EAL], pv[P_PREL], pv[P_PDIS])
+        rate = c.air_exchange_rate(x[X_EP + k], equilibrium, pv[P_TREL], pv[P_TABS])
+        _, slope = c.free_air_ratio(p, air, pv[P_CAD], pv[P_PATM], pv[P_BFL])
+        release = volumes[k] * slope * rate
+        beta = c.bulk_modulus(p, pv[P_BF], air, pv[P_CAD], pv[P_PATM], pv[P_BFL])
+        alg[A_BP + k] = beta * c.cavitation_factor(p, inflows[k] - release, pv[P_PATM], pv[P_PVAP])
+        alg[A_RP + k] = rate
+        alg[A_VP + k] = release
 
 
 @njit(cache=True)
@@ -196,11 +226,15 @@ def derivative_into(x, u, pv, alg, dx):
                  - pv[P_MDT] * 0.5 * alg[A_DMEQ] * velocity * velocity) / alg[A_MEQ]
     volume_p, volume_r = chamber_volumes(x[X_POS], pv)
     dx[X_PP] = alg[A_BP] / volume_p * (  # eq. (2.5)
-        alg[A_QPP] + alg[A_QP2] - alg[A_QPV] - alg[A_QP1] - alg[A_QPL] - pv[P_AP] * velocity)
+        alg[A_QPP] + alg[A_QP2] - alg[A_QPV] - alg[A_QP1] - alg[A_QPL] - pv[P_AP] * velocity - alg[A_VP])
     dx[X_PR] = alg[A_BR] / volume_r * (  # eq. (2.6)
-        -alg[A_QRP] + alg[A_QR2] - alg[A_QRV] - alg[A_QR1] - alg[A_QRL] + pv[P_AR] * velocity)
-    dx[X_PPP] = alg[A_BPP] / pv[P_VPP] * (alg[A_QP3] - alg[A_QPP] - alg[A_QP4] - alg[A_QP2])  # eq. (2.7)
-    dx[X_PRP] = alg[A_BRP] / pv[P_VPR] * (alg[A_QR3] + alg[A_QRP] - alg[A_QR4] - alg[A_QR2])  # eq. (2.8)
+        -alg[A_QRP] + alg[A_QR2] - alg[A_QRV] - alg[A_QR1] - alg[A_QRL] + pv[P_AR] * velocity - alg[A_VR])
+    dx[X_PPP] = alg[A_BPP] / pv[P_VPP] * (  # eq. (2.7)
+        alg[A_QP3] - alg[A_QPP] - alg[A_QP4] - alg[A_QP2] - alg[A_VPP])
+    dx[X_PRP] = alg[A_BRP] / pv[P_VPR] * (  # eq. (2.8)
+        alg[A_QR3] + alg[A_QRP] - alg[A_QR4] - alg[A_QR2] - alg[A_VRP])
+    for k in range(4):  # the air-release option's free air (0 when it is off)
+        dx[X_EP + k] = alg[A_RP + k]
     wn = pv[P_WN]
     dx[X_W] = x[X_WD]
     dx[X_WD] = wn * wn * (u[0] - x[X_W]) - 2.0 * pv[P_ZETA] * wn * x[X_WD]  # eq. (2.15)
@@ -306,3 +340,6 @@ def quadrature_into(x, alg, dx, pv, out):
     volume_p, volume_r = chamber_volumes(x[X_POS], pv)
     out[N_POWER] = (x[X_PP] * volume_p / alg[A_BP] * dx[X_PP] + x[X_PR] * volume_r / alg[A_BR] * dx[X_PR]
                     + x[X_PPP] * pv[P_VPP] / alg[A_BPP] * dx[X_PPP] + x[X_PRP] * pv[P_VPR] / alg[A_BRP] * dx[X_PRP])
+    if pv[P_ARM] != 0.0:  # the work of the released air's volume against the pressure
+        for k in range(4):
+            out[N_POWER] += x[X_PP + k] * alg[A_VP + k]

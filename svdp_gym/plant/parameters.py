@@ -68,6 +68,15 @@ PARAMETER_RANGES: Mapping[str, tuple[float, float]] = MappingProxyType({
     # model options beyond the thesis: weights from 0 (the thesis' equations) to 1
     "mass_derivative_term": (0.0, 1.0),
     "motoring_leakage": (0.0, 1.0),
+    # air release (docs/lab.md): free air up to 20 %, pressures gauge, time constants 1 ms-10 min,
+    # the vapour floor between 0 and 0.5 bar absolute
+    "air_release": (0.0, 1.0),
+    "air_content_low_atm": (1e-4, 0.2),
+    "air_release_pressure_pa": (0.0, 50e5),
+    "air_dissolution_pressure_pa": (1e4, 100e5),
+    "air_release_time_constant_s": (1e-3, 600.0),
+    "air_absorption_time_constant_s": (1e-3, 600.0),
+    "vapour_pressure_pa": (0.0, 0.5e5),
 })
 """Accepted closed range [low, high] of every :class:`SvdpParameters` field, SI units as the
 field names say. Wide physical bounds around the thesis values, not a fit: they refuse
@@ -195,6 +204,21 @@ class SvdpParameters:
     motoring_leakage: float = 0.0
     """Weight of the motoring leakage law: 0 is eq. (2.16), Q = D eta omega in both directions;
     1 lets a pump driven by its pressure difference leak with the gradient, Q = D omega (2 - eta)."""
+    air_release: float = 0.0
+    """0: eq. (2.19)'s constant epsilon_A0; 1: the free air of each volume is a state that is
+    released and absorbed (docs/lab.md, "Fluid model"). Only 0 and 1 are accepted."""
+    air_content_low_atm: float = 0.02
+    """Free air at equilibrium at and below ``air_release_pressure_pa`` (figure 2.7's upper end)."""
+    air_release_pressure_pa: float = 2.5e5
+    """Gauge pressure at and below which the equilibrium free air is ``air_content_low_atm``."""
+    air_dissolution_pressure_pa: float = 10e5
+    """Gauge pressure above which the equilibrium free air is ``air_content_atm`` (smoothstep between)."""
+    air_release_time_constant_s: float = 0.5
+    """Time constant of air coming out of solution."""
+    air_absorption_time_constant_s: float = 5.0
+    """Time constant of free air dissolving again (slower than release)."""
+    vapour_pressure_pa: float = 2e3
+    """Absolute pressure the option's cavitation floor holds every volume above."""
 
     def __post_init__(self) -> None:
         for field in dataclasses.fields(self):
@@ -211,6 +235,11 @@ class SvdpParameters:
                     f"{name} must exceed the anti-cavitation floor tank_pressure_pa + spring_check_valve_crack_pa "
                     f"= {floor} Pa, got {getattr(self, name)}"
                 )
+        if self.air_release not in (0.0, 1.0):
+            raise ValueError(f"air_release must be 0 (off) or 1 (on), got {self.air_release}")
+        if not self.air_release_pressure_pa < self.air_dissolution_pressure_pa:
+            raise ValueError(f"air_release_pressure_pa must be below air_dissolution_pressure_pa = "
+                             f"{self.air_dissolution_pressure_pa} Pa, got {self.air_release_pressure_pa}")
 
     @property
     def area_ratio(self) -> float:

@@ -25,10 +25,11 @@ from svdp_gym.plant.model import (  # noqa: F401 (re-exported)
     A_BP, A_BPP, A_BR, A_BRP, A_DMEQ, A_EP, A_ER, A_FF, A_FG, A_FS, A_MEQ, A_QP1, A_QP1S, A_QP2, A_QP3, A_QP4,
     A_QP4S, A_QPL, A_QPP, A_QPV, A_QR1, A_QR1S, A_QR2, A_QR3, A_QR4, A_QR4S, A_QRL, A_QRP, A_QRV,
     ALGEBRAIC_NAMES, N_ALGEBRAIC, N_INPUTS, N_POWER, N_STATES, N_STORAGE, POWER_NAMES, STATE_NAMES, STATE_SCALE,
-    STORAGE_NAMES, X_POS, X_PP, X_PPP, X_PR, X_PRP, X_QP1, X_QP4, X_QR1, X_QR4, X_SPP, X_SPR, X_VEL, X_W, X_WD,
-    PlantModel, algebraic_into, as_model, chamber_volumes, compile_model, derivative_into, power_into, rhs_into,
+    STORAGE_NAMES, X_EP, X_EPP, X_ER, X_ERP, X_POS, X_PP, X_PPP, X_PR, X_PRP, X_QP1, X_QP4, X_QR1, X_QR4, X_SPP,
+    X_SPR, X_VEL, X_W, X_WD, PlantModel, algebraic_into, as_model, chamber_volumes, compile_model, derivative_into, power_into, rhs_into,
     storage_into,
 )
+from svdp_gym.plant.components import equilibrium_free_air
 from svdp_gym.plant.parameters import SvdpParameters
 from svdp_gym.plant.tables import LookupTables
 
@@ -39,7 +40,7 @@ __all__ = [
     'A_MEQ', 'A_QP1', 'A_QP1S', 'A_QP2', 'A_QP3', 'A_QP4', 'A_QP4S', 'A_QPL', 'A_QPP', 'A_QPV', 'A_QR1',
     'A_QR1S', 'A_QR2', 'A_QR3', 'A_QR4', 'A_QR4S', 'A_QRL', 'A_QRP', 'A_QRV', 'ALGEBRAIC_NAMES',
     'N_ALGEBRAIC', 'N_INPUTS', 'N_POWER', 'N_STATES', 'N_STORAGE', 'POWER_NAMES', 'STATE_NAMES',
-    'STATE_SCALE', 'STORAGE_NAMES', 'X_POS', 'X_PP', 'X_PPP', 'X_PR', 'X_PRP', 'X_QP1', 'X_QP4', 'X_QR1',
+    'STATE_SCALE', 'STORAGE_NAMES', 'X_EP', 'X_EPP', 'X_ER', 'X_ERP', 'X_POS', 'X_PP', 'X_PPP', 'X_PR', 'X_PRP', 'X_QP1', 'X_QP4', 'X_QR1',
     'X_QR4', 'X_SPP', 'X_SPR', 'X_VEL', 'X_W', 'X_WD', 'PlantModel', 'algebraic_into', 'as_model',
     'chamber_volumes', 'compile_model', 'derivative_into', 'power_into', 'rhs_into', 'storage_into',
     'DEFAULT_SUBSTEPS', 'END_STOP_MARGIN_M', 'simulate', 'rhs', 'algebraic', 'rest_state', 'StepClipping', 'SvdpPlant'
@@ -175,6 +176,10 @@ def rest_state(position_m: float, model: PlantModel | SvdpParameters | None = No
     x[X_PR] = p_rod
     x[X_PPP] = floor
     x[X_PRP] = floor
+    if p.air_release:  # the free air at its equilibrium with each volume's pressure
+        for air, pressure in zip((X_EP, X_ER, X_EPP, X_ERP), (X_PP, X_PR, X_PPP, X_PRP)):
+            x[air] = equilibrium_free_air(x[pressure], p.air_content_atm, p.air_content_low_atm,
+                                          p.air_release_pressure_pa, p.air_dissolution_pressure_pa)
     return x
 
 

@@ -51,8 +51,10 @@ N_STAGES = _M.shape[0]
 _EXACT = (X_W, X_WD, X_SPP, X_SPR)
 """The states :func:`exact_states` writes."""
 
-ABSOLUTE_TOLERANCE = np.array([1.5e-6, 1.5e-5, 3.5e2, 3.5e2, 3.5e2, 3.5e2, 5e-8, 5e-8, 5e-8, 5e-8])
-"""Local error bound per implicit state, in its unit (m, m/s, Pa, Pa, Pa, Pa, m^3/s x 4).
+ABSOLUTE_TOLERANCE = np.array([1.5e-6, 1.5e-5, 3.5e2, 3.5e2, 3.5e2, 3.5e2, 5e-8, 5e-8, 5e-8, 5e-8,
+                               1e-6, 1e-6, 1e-6, 1e-6])
+"""Local error bound per implicit state, in its unit (m, m/s, Pa, Pa, Pa, Pa, m^3/s x 4, and
+the free air of the air-release option, 1 x 4: 0.1 ppm of air, exact 0 when it is off).
 
 3.5 mbar on every pressure, the pump-side volumes included: their pressure hangs on the
 balance of the pump flow and the spring check valve's lagged flow through a volume of 0.1 l,
@@ -61,7 +63,7 @@ chambers' pressure level integrates every flow error (its pole is at 0.03-0.2 ra
 5). The lagged flows are held to 5e-8 m^3/s for that reason. Bounds twice as loose held the
 seed-0 table but let bang-bang inputs from 100 mm end up to 0.238 bar rms off in the chambers,
 beyond appendix B.4's 0.2 bar (docs/model.md, section 6.2)."""
-RELATIVE_TOLERANCE = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.5e-4, 1.5e-4, 1.5e-4, 1.5e-4])
+RELATIVE_TOLERANCE = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.5e-4, 1.5e-4, 1.5e-4, 1.5e-4, 0.0, 0.0, 0.0, 0.0])
 """Relative part of the bound (of the larger of |x| before and after the step)."""
 
 
