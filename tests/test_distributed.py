@@ -237,7 +237,7 @@ def test_benchmark_command_runs_on_ray(tmp_path, capsys):
     import train
 
     cases = ["positive/quintic_0.9x/nominal", "positive/ramp_0.9x/randomize"]
-    common = ["--benchmark", "conservative", "high_performance", "--suite", "validation", "--seeds", "2",
+    common = ["--benchmark", "conservative", "high_performance", "--suite", "validation", "--suite-episodes", "2",
               "--suite-cases", *cases, "--no-progress-bar"]
     assert train.main([*common, "--ray", "--out", str(tmp_path / "ray")]) == 0
     assert "on Ray (local)" in capsys.readouterr().out

@@ -17,7 +17,7 @@ from svdp_gym import protocol as bm
 from .connect import LOCAL, connect
 from .selection import select_sample
 from .summary import suite_figures, summary_markdown
-from .suites import Episodes, combine, episodes_of, run_suite_on_ray, suite_subset
+from .suites import Episodes, combine, episodes_of, evaluation_suites, run_suite_on_ray
 from .sweeps import METRIC, Sweep, load_sweep
 from .trials import Plan, read_attempts, train_trial, trial_dirname
 
@@ -65,8 +65,9 @@ def run_distributed(config: RunConfig, options: Options, out: Path | None = None
         raise ConfigError(f"{out} already holds a distributed run; choose another --out")
     sweep = load_sweep(options.sweep, config.algo) if options.sweep else None
     samples = tuple(sweep.samples()) if sweep else ({},)
-    validation = suite_subset("validation", config.direction, options.suite_cases, options.suite_episodes)
-    test = suite_subset("test", config.direction, options.suite_cases, options.suite_episodes)
+    validation, test, scope_note = evaluation_suites(config, options.suite_cases, options.suite_episodes)
+    if scope_note:
+        _say(scope_note)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.time()
     started = connect(options.address, options.ray_cpus)
@@ -75,7 +76,8 @@ def run_distributed(config: RunConfig, options: Options, out: Path | None = None
                    "cpus": int(ray.cluster_resources().get("CPU", 0))}
         if cluster["cpus"] < options.cpus_per_trial:
             raise ConfigError(f"--cpus-per-trial {options.cpus_per_trial} exceeds the cluster's {cluster['cpus']} CPUs")
-        ref_report = run_suite_on_ray({bm.REFERENCE_POLICY: bm.REFERENCE_POLICY}, validation, progress=False)
+        _say(f"{bm.REFERENCE_POLICY} on the validation suite ({validation.episodes()} episodes), the reference")
+        ref_report = run_suite_on_ray({bm.REFERENCE_POLICY: bm.REFERENCE_POLICY}, validation)
         reference = episodes_of(ref_report, bm.REFERENCE_POLICY)
         plan = Plan(base=config, out=out, samples=samples, sweep=sweep is not None,
                     command=tuple(command if command is not None else [sys.executable, *sys.argv]),
@@ -98,7 +100,10 @@ def run_distributed(config: RunConfig, options: Options, out: Path | None = None
         grid = tuner.fit()
         trials = [_trial_entry(plan, result) for result in grid]
         train_s = time.time() - t0
+        _say(f"{len(trials)} trial(s) done in {train_s:.0f} s; now the suites on the finished ones")
         summary = _evaluate_and_summarise(plan, trials, validation, test, ref_report, cluster, options, sweep)
+        if scope_note:
+            summary["suite_scope"] = scope_note
     finally:
         if started:
             ray.shutdown()
@@ -108,6 +113,11 @@ def run_distributed(config: RunConfig, options: Options, out: Path | None = None
     print(summary_markdown(summary))
     print(f"wrote {out / 'summary.json'} and {out / 'summary.md'}")
     return summary
+
+
+def _say(line: str) -> None:
+    """A phase of the run on stderr (the suites' progress lines go there too)."""
+    print(f"distributed: {line}", file=sys.stderr, flush=True)
 
 
 def _trial_entry(plan: Plan, result) -> dict[str, Any]:
@@ -141,7 +151,8 @@ def _agent_episodes(plan: Plan, trials: Sequence[dict], suite: bm.Suite, reuse_v
         else:
             todo[t["name"]] = str(model)
     if todo:
-        report = run_suite_on_ray(todo, suite, progress=False)
+        _say(f"{len(todo)} trial model(s) on the {suite.name} suite ({suite.episodes()} episodes each)")
+        report = run_suite_on_ray(todo, suite)
         have.update({name: episodes_of(report, name) for name in todo})
     return [(t["name"], str(selected_model(t["run_dir"])), have[t["name"]]) for t in trials]
 
@@ -154,7 +165,7 @@ def _evaluate_and_summarise(plan: Plan, trials: list[dict], validation: bm.Suite
         "n_timesteps": plan.base.n_timesteps, "seeds": list(options.seeds), "ray": cluster,
         "cpus_per_trial": options.cpus_per_trial, "max_failures": options.max_failures,
         "suites": {s.name: {"cases": [c.name for c in s.cases], "episodes": s.episodes(),
-                            "episodes_per_stochastic_case": options.suite_episodes or bm.DEFAULT_EPISODES}
+                            "episodes_per_stochastic_case": max(len(c.seeds) for c in s.cases)}
                    for s in (validation, test)},
         "trials": trials, "retried": [t["name"] for t in trials if t["retried"]],
         "failed": [t["name"] for t in trials if t["status"] == "error"],
@@ -175,9 +186,10 @@ def _evaluate_and_summarise(plan: Plan, trials: list[dict], validation: bm.Suite
                             "samples": [dict(s) for s in plan.samples]}
         summary["selection"] = select_sample(plan, trials, summary["validation"]["per_trial"], options.seeds)
         chosen = [t for t in finished if t["sample"] == summary["selection"]["sample"]]
-    test_report = run_suite_on_ray({**{b: b for b in baselines_of(plan.base.direction)},
-                                    **{t["name"]: str(selected_model(t["run_dir"])) for t in chosen}},
-                                   test, progress=False)
+    test_specs = {**{b: b for b in baselines_of(plan.base.direction)},
+                  **{t["name"]: str(selected_model(t["run_dir"])) for t in chosen}}
+    _say(f"{len(test_specs)} policies on the test suite ({test.episodes()} episodes each)")
+    test_report = run_suite_on_ray(test_specs, test)
     bm.write_report(test_report, plan.out / "benchmark_test")
     summary["test"] = suite_figures(test_report, [t["name"] for t in chosen])
     summary["reports"] = {"validation": "benchmark_validation/benchmark.json", "test": "benchmark_test/benchmark.json"}

@@ -4,7 +4,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import sys
-from typing import Any, Callable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Mapping, Sequence
 
 from agents.config import ConfigError
 from agents.job_report import select_cases
@@ -12,6 +12,9 @@ from agents.resolver import RESOLVER
 from svdp_gym import protocol as bm
 
 from .connect import LOCAL, connect, limit_threads
+
+if TYPE_CHECKING:
+    from agents.run_config import RunConfig
 
 
 def suite_subset(name: str, direction: str | None = None, patterns: Sequence[str] = (),
@@ -23,6 +26,39 @@ def suite_subset(name: str, direction: str | None = None, patterns: Sequence[str
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
     return select_cases(suite, patterns, None if direction is None else [direction])
+
+
+SMALL_RUN_STEPS = 10_000
+"""Below this budget (agent steps) a distributed run is a small one: see :func:`evaluation_suites`."""
+SMALL_RUN_TEST_EPISODES = 1
+"""A small run's test episodes per stochastic case (the suite's own: 10)."""
+
+
+def evaluation_suites(config: RunConfig, patterns: Sequence[str] = (),
+                      episodes: int | None = None) -> tuple[bm.Suite, bm.Suite, str | None]:
+    """The validation and test suites the driver runs after the trials, and the note the summary
+    gives when they are not the full suites of the direction.
+
+    Why: the full suites are 95 episodes per policy each on a directional id, which a short
+    (smoke) run would spend most of its time on. With neither ``patterns`` (``--suite-cases``)
+    nor ``episodes`` (``--suite-episodes``), a run of fewer than :data:`SMALL_RUN_STEPS` agent
+    steps uses the periodic evaluation's validation sample (:func:`agents.validation_sample.
+    validation_sample`) and the test suite at :data:`SMALL_RUN_TEST_EPISODES` episode per
+    stochastic case; ``--suite-episodes 10`` asks for the full suites."""
+    validation = suite_subset("validation", config.direction, patterns, episodes)
+    test = suite_subset("test", config.direction, patterns, episodes)
+    if patterns or episodes is not None or config.n_timesteps >= SMALL_RUN_STEPS:
+        return validation, test, None
+    from agents.validation_sample import validation_sample
+
+    sample = validation_sample(config)
+    small_test = suite_subset("test", config.direction, (), SMALL_RUN_TEST_EPISODES)
+    note = (f"a small run ({config.n_timesteps} < {SMALL_RUN_STEPS} agent steps): the validation suite is the "
+            f"periodic evaluation's sample ({len(sample.cases)} of {len(validation.cases)} cases, "
+            f"{sample.episodes()} of {validation.episodes()} episodes per policy) and the test suite runs "
+            f"{SMALL_RUN_TEST_EPISODES} of {bm.DEFAULT_EPISODES} episodes per stochastic case ({small_test.episodes()} "
+            f"of {test.episodes()} per policy); --suite-episodes {bm.DEFAULT_EPISODES} runs the full suites")
+    return sample, small_test, note
 
 
 Episodes = dict[tuple[str, int], "dict[str, float] | None"]

@@ -32,6 +32,8 @@ def summary_markdown(summary: Mapping) -> str:
              f"Ray: {summary['ray']['address']}, {summary['ray']['nodes']} node(s), {summary['ray']['cpus']} CPUs; "
              f"{summary['cpus_per_trial']} CPU(s) per trial; max_failures {summary['max_failures']}.", "",
              "## Trials", ""]
+    if summary.get("suite_scope"):
+        lines[3:3] = [f"Suites: {summary['suite_scope']}.", ""]
     rows = [{"trial": t["name"], "status": t["status"], "steps": str(t["timesteps"]), "attempts": str(t["attempts"]),
              "resumed": ", ".join(str(r) for r in t["resumed_from_timesteps"]) or "-",
              "nodes": ", ".join(n[:8] for n in t["node_ids"]),
