@@ -200,3 +200,30 @@ def test_baseline_tracks_as_well_as_conservative(direction):
         vc_error = vc.episodes[0].metrics["rms_velocity_error_mm_s"]
         assert not vc.episodes[0].terminated
         assert vc_error <= svdp.episodes[0].metrics["rms_velocity_error_mm_s"], case.name
+
+
+def test_pump_shaft_power_by_hand():
+    """Wilson's losses of the swash-plate pump (efficiency.py): slip, friction, drag by hand."""
+    from svdp_gym.plant.valve_cylinder import Y_EPS
+    from svdp_gym.plant.valve_cylinder.efficiency import AXIAL_PISTON_PUMP, PumpLosses, shaft_power_w
+    supply = ValveCylinderParameters()
+    x = np.zeros((2, 8))
+    x[:, Y_PS] = 150e5
+    x[0, Y_EPS], x[1, Y_EPS] = 1.0 - AXIAL_PISTON_PUMP.slip_at_rated, 0.0  # full stroke; none (standby flow 0)
+    power = shaft_power_w(x, supply, 0.0)
+    q_max = supply.pump_max_flow_m3_s
+    d_rad = supply.pump_displacement_m3_rev / (2 * math.pi)
+    drag = d_rad * AXIAL_PISTON_PUMP.drag_pressure_pa * supply.pump_speed_rad_s
+    # full stroke at the rated 150 bar: eta_v = 0.97, the friction on the full displacement
+    assert power["volumetric"][0] == pytest.approx(0.03 * q_max * 150e5, rel=1e-12)
+    assert power["hydraulic"][0] / (power["hydraulic"][0] + power["volumetric"][0]) == pytest.approx(0.97)
+    assert power["friction"][0] == pytest.approx(AXIAL_PISTON_PUMP.friction_coefficient * q_max * 150e5, rel=1e-12)
+    eta_hm = d_rad * 150e5 / (d_rad * 150e5 * (1 + AXIAL_PISTON_PUMP.friction_coefficient) + drag / supply.pump_speed_rad_s)
+    assert (power["hydraulic"][0] + power["volumetric"][0]) / power["shaft"][0] == pytest.approx(eta_hm, rel=1e-12)
+    # no delivery: the shaft still pays the slip the swash plate displaces, its friction and the drag
+    assert power["shaft"][1] == pytest.approx(0.03 * q_max * 150e5 * (1 + AXIAL_PISTON_PUMP.friction_coefficient)
+                                              + drag, rel=1e-12)
+    with pytest.raises(ValueError, match="friction_coefficient"):
+        PumpLosses(friction_coefficient=-0.1)
+    with pytest.raises(ValueError, match="states"):
+        shaft_power_w(np.zeros(8), supply, 0.0)
