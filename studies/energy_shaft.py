@@ -22,6 +22,7 @@ ledger's (``hydraulic_sampled_j``) as the check of the quadrature.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -149,3 +150,36 @@ class EpisodeRecorder:
         out["shaft_energy_j"] = out["hydraulic_energy_j"] + sum(out[f"pump_{t}_j"] for t in LOSS_TERMS)
         out["shaft_energy_in_j"] = _window_energy(np.maximum(power["shaft"], 0.0), window, periods)
         return out
+
+
+def efficiency_points() -> list[tuple[str, float, float, float, float]]:
+    """(pump, speed rpm, dp bar, eta_v, eta_hm) of both loss models at a few operating points
+    (docs/energy.md, "Shaft energy"): one pump alone, pumping."""
+    from svdp_gym.plant.parameters import NOMINAL
+    from svdp_gym.plant.tables import interp2, load_tables
+    from svdp_gym.plant.valve_cylinder import ValveCylinderParameters
+    t, g, a = load_tables(), GEAR_PUMPS, AXIAL_PISTON_PUMP
+    out = []
+    for name, d_rev, table in (("28 cc gear pump", NOMINAL.displacement_piston_m3_rev, t.eta_piston_pump),
+                               ("14.7 cc gear pump", NOMINAL.displacement_rod_m3_rev, t.eta_rod_pump)):
+        for rpm, bar in ((1000, 25), (2500, 25), (2500, 100)):
+            speed, dp = rpm * RPM_TO_RAD_S, bar * BAR_TO_PA
+            eta_v = interp2(t.pump_speed_grid_rad_s, t.pump_dp_grid_pa, table, speed, dp)
+            drag = g.drag_pressure_pa * speed / g.drag_reference_speed_rad_s
+            out.append((name, rpm, bar, eta_v, dp / (dp * (1 + g.friction_coefficient) + drag)))
+    vc = ValveCylinderParameters()
+    for bar in (20, 50, 150):
+        dp = bar * BAR_TO_PA
+        slip = a.slip_coefficient_m3_s_pa(vc) * dp
+        eta_v = 1.0 - slip / vc.pump_max_flow_m3_s
+        ideal = vc.pump_max_flow_m3_s * dp
+        drag = vc.pump_displacement_m3_rev / (2 * math.pi) * a.drag_pressure_pa * vc.pump_speed_rad_s
+        out.append(("71 cc swash-plate pump, full stroke", 1500, bar, eta_v,
+                    ideal / (ideal * (1 + a.friction_coefficient) + drag)))
+    return out
+
+
+if __name__ == "__main__":
+    print("| pump | speed rpm | dp bar | eta_v | eta_hm | eta_total |\n|---|---|---|---|---|---|")
+    for name, rpm, bar, eta_v, eta_hm in efficiency_points():
+        print(f"| {name} | {rpm} | {bar} | {eta_v:.3f} | {eta_hm:.3f} | {eta_v * eta_hm:.3f} |")
