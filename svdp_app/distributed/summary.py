@@ -33,7 +33,7 @@ def summary_markdown(summary: Mapping) -> str:
              f"{summary['cpus_per_trial']} CPU(s) per trial; max_failures {summary['max_failures']}.", "",
              "## Trials", ""]
     if summary.get("suite_scope"):
-        lines[3:3] = [f"Suites: {summary['suite_scope']}.", ""]
+        lines[4:4] = [f"Suites: {summary['suite_scope']}.", ""]
     rows = [{"trial": t["name"], "status": t["status"], "steps": str(t["timesteps"]), "attempts": str(t["attempts"]),
              "resumed": ", ".join(str(r) for r in t["resumed_from_timesteps"]) or "-",
              "nodes": ", ".join(n[:8] for n in t["node_ids"]),
