@@ -163,7 +163,10 @@ def equilibrium_free_air(pressure, content_high, content_low, release_pressure, 
     ``content_high`` above ``dissolution_pressure`` and a smoothstep between, so that more
     air stays dissolved the higher the pressure (Henry's law) with a continuous slope."""
     s = (pressure - release_pressure) / (dissolution_pressure - release_pressure)
-    s = min(max(s, 0.0), 1.0)
+    if s <= 0.0:
+        return content_low
+    if s >= 1.0:
+        return content_high
     return content_low + (content_high - content_low) * s * s * (3.0 - 2.0 * s)
 
 

@@ -209,7 +209,7 @@ def _air_release_into(x, pv, alg):
         _, slope = c.free_air_ratio(p, air, pv[P_CAD], pv[P_PATM], pv[P_BFL])
         release = volumes[k] * slope * rate
         beta = c.bulk_modulus(p, pv[P_BF], air, pv[P_CAD], pv[P_PATM], pv[P_BFL])
-        alg[A_BP + k] = beta * c.cavitation_factor(p, inflows[k] - release, pv[P_PATM], pv[P_PVAP])
+        alg[A_BP + k] = beta * c.cavitation_factor(p, inflows[k] + release, pv[P_PATM], pv[P_PVAP])
         alg[A_RP + k] = rate
         alg[A_VP + k] = release
 
@@ -226,13 +226,13 @@ def derivative_into(x, u, pv, alg, dx):
                  - pv[P_MDT] * 0.5 * alg[A_DMEQ] * velocity * velocity) / alg[A_MEQ]
     volume_p, volume_r = chamber_volumes(x[X_POS], pv)
     dx[X_PP] = alg[A_BP] / volume_p * (  # eq. (2.5)
-        alg[A_QPP] + alg[A_QP2] - alg[A_QPV] - alg[A_QP1] - alg[A_QPL] - pv[P_AP] * velocity - alg[A_VP])
+        alg[A_QPP] + alg[A_QP2] - alg[A_QPV] - alg[A_QP1] - alg[A_QPL] - pv[P_AP] * velocity + alg[A_VP])
     dx[X_PR] = alg[A_BR] / volume_r * (  # eq. (2.6)
-        -alg[A_QRP] + alg[A_QR2] - alg[A_QRV] - alg[A_QR1] - alg[A_QRL] + pv[P_AR] * velocity - alg[A_VR])
+        -alg[A_QRP] + alg[A_QR2] - alg[A_QRV] - alg[A_QR1] - alg[A_QRL] + pv[P_AR] * velocity + alg[A_VR])
     dx[X_PPP] = alg[A_BPP] / pv[P_VPP] * (  # eq. (2.7)
-        alg[A_QP3] - alg[A_QPP] - alg[A_QP4] - alg[A_QP2] - alg[A_VPP])
+        alg[A_QP3] - alg[A_QPP] - alg[A_QP4] - alg[A_QP2] + alg[A_VPP])
     dx[X_PRP] = alg[A_BRP] / pv[P_VPR] * (  # eq. (2.8)
-        alg[A_QR3] + alg[A_QRP] - alg[A_QR4] - alg[A_QR2] - alg[A_VRP])
+        alg[A_QR3] + alg[A_QRP] - alg[A_QR4] - alg[A_QR2] + alg[A_VRP])
     for k in range(4):  # the air-release option's free air (0 when it is off)
         dx[X_EP + k] = alg[A_RP + k]
     wn = pv[P_WN]
@@ -340,6 +340,6 @@ def quadrature_into(x, alg, dx, pv, out):
     volume_p, volume_r = chamber_volumes(x[X_POS], pv)
     out[N_POWER] = (x[X_PP] * volume_p / alg[A_BP] * dx[X_PP] + x[X_PR] * volume_r / alg[A_BR] * dx[X_PR]
                     + x[X_PPP] * pv[P_VPP] / alg[A_BPP] * dx[X_PPP] + x[X_PRP] * pv[P_VPR] / alg[A_BRP] * dx[X_PRP])
-    if pv[P_ARM] != 0.0:  # the work of the released air's volume against the pressure
+    if pv[P_ARM] != 0.0:  # less the work the released air's volume does against the pressure
         for k in range(4):
-            out[N_POWER] += x[X_PP + k] * alg[A_VP + k]
+            out[N_POWER] -= x[X_PP + k] * alg[A_VP + k]
