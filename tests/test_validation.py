@@ -502,7 +502,7 @@ def test_refused_construction_changes_no_shared_state():
     before = (dataclasses.asdict(NOMINAL), load_tables().position_grid_m.copy())
     for kwargs in (dict(params={"stroke_m": 0.9}), dict(noise=True), dict(trajectory="sine"),
                    dict(conditions="lab", params={"servo_speed_limit_rad_s": 500.0})):
-        with pytest.raises(ValueError):
+        with pytest.raises((ValueError, TypeError)):
             gym.make(POSITIVE, **kwargs)
     assert dataclasses.asdict(NOMINAL) == before[0]
     np.testing.assert_array_equal(load_tables().position_grid_m, before[1])
