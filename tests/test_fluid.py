@@ -155,19 +155,18 @@ def test_cavitation_floor_holds_the_absolute_pressure_above_the_vapour_pressure(
     assert c.cavitation_factor(vapour_gauge, -1e-4, p.atmospheric_pressure_pa, p.vapour_pressure_pa) == \
         c.CAVITATION_FLOOR_FACTOR
     assert c.cavitation_factor(vapour_gauge, 1e-4, p.atmospheric_pressure_pa, p.vapour_pressure_pa) == 1.0
-    # A pump-side volume drained with its suction valve shut (tank far below it, which
-    # the suction check valve sees as closed): its pressure stops at the vapour floor.
-    params = dataclasses.replace(ON, tank_pressure_pa=0.0)
-    x = pl.rest_state(0.3, params)
-    x[md.X_PPP] = 0.5 * BAR
-    u = np.tile([-3000 * RPM, 0.0, 0.0], (300, 1))
-    states = pl.simulate(x, u, params)
-    assert np.all(np.isfinite(states))
-    lowest = states[:, PRESSURES].min() + p.atmospheric_pressure_pa
-    assert lowest > 0.99 * p.vapour_pressure_pa - 0.01 * CAV_BAND_PA
-
-
-CAV_BAND_PA = c.CAVITATION_BAND_PA
+    # Pump-side volumes starved by check valves that barely open (k_CV at its lower bound): at
+    # +-3000 rpm the pump empties V_pP (V_rP) faster than they feed it. Measured: without the
+    # option the pressure falls to -22.1 (-11.3) bar gauge, far below vacuum; with it it stops
+    # at -0.980 bar, the 2 kPa absolute floor.
+    # (the run without it takes a minute, so only the option's run is repeated here)
+    params = dataclasses.replace(ON, check_valve_gain=1e-8)
+    for sign, volume in ((1.0, md.X_PPP), (-1.0, md.X_PRP)):
+        u = np.tile([sign * 3000 * RPM, 0.0, 0.0], (300, 1))
+        states = pl.simulate(pl.rest_state(0.4, params), u, params)
+        assert np.all(np.isfinite(states))
+        lowest = states[:, volume].min() + p.atmospheric_pressure_pa  # absolute
+        assert 0.99 * p.vapour_pressure_pa < lowest < p.vapour_pressure_pa + 0.1 * c.CAVITATION_BAND_PA
 
 
 def ledger_residuals(plant: pl.SvdpPlant) -> tuple[float, float, float]:
