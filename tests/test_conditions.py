@@ -20,9 +20,10 @@ def test_preset_builds_a_valid_env_with_the_documented_choices():
     env = gym.make("svdp_gym/SvDP-Negative-v0", **kwargs).unwrapped
     assert env.params.servo_natural_frequency_rad_s == pytest.approx(2.0 * math.pi * 80.0)  # section 2.2.1, loaded
     assert env.params.servo_damping == 0.65
+    assert env.params.air_release == 1.0  # the fluid with free air released and absorbed (docs/lab.md)
     # every other parameter stays nominal
     changed = {f for f in vars(NOMINAL) if getattr(env.params, f) != getattr(NOMINAL, f)}
-    assert changed == {"servo_natural_frequency_rad_s", "servo_damping"}
+    assert changed == {"servo_natural_frequency_rad_s", "servo_damping", "air_release"}
     config = env.sensor_config
     assert (config.velocity_source, config.velocity_filter_cutoff_rad_s) == ("sa2", LAB_FILTER_CUTOFF_RAD_S)
     assert config.position_noise_std_m == LAB_NOISE_STD_M
@@ -59,6 +60,13 @@ def test_preset_estimate_in_the_closed_loop_has_the_documented_error():
     start, stop = env.unwrapped.trajectory.evaluation_window
     error = (trace["measured_velocity_m_s"] - trace["piston_velocity_m_s"])[start - 1:stop - 1]
     assert float(np.sqrt(np.mean(error**2))) == pytest.approx(se.SA2_TARGET_RMS_M_S, abs=0.6e-3)
+
+
+def test_lab_conditions_without_air_release_keep_the_thesis_fluid():
+    assert LabConditions(air_release=False).params().air_release == 0.0
+    assert LabConditions(air_release=np.bool_(True)).air_release is True
+    with pytest.raises(TypeError, match="air_release"):
+        LabConditions(air_release=1)
 
 
 def test_lab_conditions_validate_and_take_numpy_scalars():

@@ -210,9 +210,11 @@ class SvdpParameters:
     air_content_low_atm: float = 0.02
     """Free air at equilibrium at and below ``air_release_pressure_pa`` (figure 2.7's upper end)."""
     air_release_pressure_pa: float = 2.5e5
-    """Gauge pressure at and below which the equilibrium free air is ``air_content_low_atm``."""
-    air_dissolution_pressure_pa: float = 10e5
-    """Gauge pressure above which the equilibrium free air is ``air_content_atm`` (smoothstep between)."""
+    """Gauge pressure at and below which the equilibrium free air is ``air_content_low_atm``:
+    the chambers' anti-cavitation floor p_T + p_spring (table A.1)."""
+    air_dissolution_pressure_pa: float = 9e5
+    """Gauge pressure above which the equilibrium free air is ``air_content_atm`` (smoothstep
+    between): the low chamber's median pressure in the +-1000 rpm test of section 2.2.3."""
     air_release_time_constant_s: float = 0.5
     """Time constant of air coming out of solution."""
     air_absorption_time_constant_s: float = 5.0

@@ -21,6 +21,11 @@ appendix B say about that setup and that the nominal env leaves out, one field p
   (``LAB_NOISE_STD_M``, about 6x ``sensors.SA2_CALIBRATED_NOISE_STD_M``, which is
   calibrated on the unfiltered SA2). docs/lab.md shows what the other reading gives.
 
+* **free air released and absorbed** (``SvdpParameters.air_release``, docs/lab.md "Fluid
+  model"): section 8.3.1 blames the test from 100 mm on the oil's stiffness at low pressure;
+  the option replaces eq. (2.19)'s constant epsilon_A0 by a free-air state per volume with the
+  parameters fitted on section 2.1.6 / 2.2.3 / figure 2.7, not on the lab's errors.
+
 Not modelled, because the text gives nothing to build it from: pressure sensor noise (none
 described; section 8.3.1 reports a rod-side offset, which no conservative controller reads),
 the Coulomb friction's position dependence (section 2.2.2) and the "nonlinear friction" at
@@ -67,6 +72,7 @@ class LabConditions:
     sa2_delta_m_s2: SA2's delta (not printed; the env's default, see ``svdp_gym.task.sensors``).
     velocity_filter_cutoff_rad_s, velocity_filter_damping: the second-order low-pass on the
     SA2 estimate (section 8.2; damping not printed).
+    air_release: the fluid option with free air released and absorbed (section 8.3.1).
     """
 
     servo_natural_frequency_hz: float = 80.0
@@ -75,8 +81,12 @@ class LabConditions:
     sa2_delta_m_s2: float = SensorConfig().delta_m_s2
     velocity_filter_cutoff_rad_s: float = LAB_FILTER_CUTOFF_RAD_S
     velocity_filter_damping: float = 1.0 / math.sqrt(2.0)
+    air_release: bool = True
 
     def __post_init__(self) -> None:
+        if not isinstance(self.air_release, (bool, np.bool_)):
+            raise TypeError(f"air_release must be a bool, got {type(self.air_release).__name__}")
+        object.__setattr__(self, "air_release", bool(self.air_release))
         accepted = {
             "servo_natural_frequency_hz": _SERVO_HZ_RANGE,
             "servo_damping": PARAMETER_RANGES["servo_damping"],
@@ -95,11 +105,12 @@ class LabConditions:
         self.sensor_config()  # the sensor's own checks (the filter cut-off's gap below 1 rad/s)
 
     def params(self, base: SvdpParameters = NOMINAL) -> SvdpParameters:
-        """``base`` with the loaded servo."""
+        """``base`` with the loaded servo and, if ``air_release``, the air-release fluid option on."""
         if not isinstance(base, SvdpParameters):
             raise TypeError(f"base must be SvdpParameters, got {type(base).__name__}")
+        fluid = {"air_release": 1.0} if self.air_release else {}
         return dataclasses.replace(base, servo_natural_frequency_rad_s=2.0 * math.pi * self.servo_natural_frequency_hz,
-                                   servo_damping=self.servo_damping)
+                                   servo_damping=self.servo_damping, **fluid)
 
     def sensor_config(self) -> SensorConfig:
         """Noisy position, SA2, and the low-pass on its estimate."""
