@@ -485,7 +485,9 @@ def test_shipped_agents_evaluate():
     policy, meta = load_agent(z)
     result = evaluate(policy, meta["env_id"], {}, 1, seed=0).mean()
     recorded = meta["evaluation"]["nominal"]["mean"]
-    assert result["rms_velocity_error_mm_s"] == pytest.approx(recorded["rms_velocity_error_mm_s"], rel=1e-6)
+    # rel 1e-4, not 1e-6: the figure was recorded on another CPU, and numba and torch compile for
+    # the host (FMA contraction, SIMD widths); on an AMD EPYC the same commit gives 3.6e-6 off
+    assert result["rms_velocity_error_mm_s"] == pytest.approx(recorded["rms_velocity_error_mm_s"], rel=1e-4)
     proc = _run("--evaluate", str(z), "--episodes", "1")
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "v rms" in proc.stdout
