@@ -18,7 +18,9 @@ the env id's entry); command-line options override them. Each training run write
 evaluation, the env's episode metrics), ``checkpoints/``, ``model.zip`` + ``model.json``
 (metadata: what ``--evaluate`` needs), ``best_model.zip`` (lowest periodic-evaluation rms
 velocity error among those whose pressure-limit excess is no worse than the residual
-baseline's), ``evaluation.json`` and the test-suite report ``benchmark.json`` / ``.md`` / ``.png``.
+baseline's), ``learning_curve.png`` (the validation ratio against agent steps and wall time),
+``evaluation.json`` and the test-suite report ``benchmark.json`` / ``.md`` / ``.png``. On stdout:
+the progress bar and one line per periodic evaluation (SB3's logger tables with ``--verbose``).
 
 User errors (unknown id / algo / baseline, bad kwarg, missing file) print one line to stderr
 and exit with code 2.
