@@ -3,11 +3,12 @@
 For every laboratory test of thesis section 8.3 (controller, trajectory, start) this runs
 ``baselines.make("conservative", direction)`` through ``svdp_gym.protocol.rollout.rollout`` over
 seeds 0..n-1 in: the ideal env, the env with ``sensor_noise=True``, the lab preset, and the
-preset with one choice undone at a time. Then, on seed 0 and the three quintic tests with
-lab figures, the preset with one model parameter changed (candidate causes of the gap, not
-a fit). It prints the markdown tables of docs/lab.md.
+preset with one choice undone at a time (its air-release fluid option among them). Then, on
+seed 0 and the six tests with lab figures, the preset with one model parameter changed
+(candidate causes of the gap and what the fluid model would need, not a fit). It prints the
+markdown tables of docs/lab.md.
 
-    python -m studies.lab_conditions               # 10 seeds, ablations on 3 (about 12 minutes)
+    python -m studies.lab_conditions               # 10 seeds, ablations on 3
     python -m studies.lab_conditions --seeds 2 --ablation-seeds 1 --no-sensitivity
 """
 from __future__ import annotations
@@ -24,6 +25,7 @@ import baselines
 from svdp_gym.task import trajectories as tr
 from svdp_gym.task.conditions import LAB, lab_env_kwargs
 from svdp_gym.constants import ENV_IDS, PRESSURE_LIMIT_BAR
+from svdp_gym.plant.parameters import NOMINAL
 from svdp_gym.protocol.rollout import format_table, rollout
 from svdp_gym.task.sensors import SensorConfig
 
@@ -67,7 +69,9 @@ def conditions() -> dict[str, dict]:
         "ideal": {},
         "sensor_noise=True": {"sensor_noise": True},
         "lab": lab,
-        "lab, unloaded servo": {"sensor_noise": LAB.sensor_config()},
+        "lab, constant air (no air release)": {**lab, "params": dataclasses.replace(LAB.params(), air_release=0.0)},
+        "lab, unloaded servo": {"sensor_noise": LAB.sensor_config(), "params": dataclasses.replace(
+            NOMINAL, air_release=1.0)},
         "lab, no filter (noise for unfiltered 5.8)": {**lab, "sensor_noise": SensorConfig()},
         "lab, filter on the unfiltered-5.8 noise": {
             **lab, "sensor_noise": dataclasses.replace(LAB.sensor_config(), position_noise_std_m=SensorConfig().position_noise_std_m)},
@@ -75,10 +79,20 @@ def conditions() -> dict[str, dict]:
 
 
 SENSITIVITY = {
-    "preset": {},
-    "air 1 %": {"air_content_atm": 0.01},
-    "air 2 %": {"air_content_atm": 0.02},
-    "air 5 %": {"air_content_atm": 0.05},
+    "preset (air release, fitted)": {},
+    "constant air 0.5 % (thesis fluid)": {"air_release": 0.0},
+    "constant air 2 %": {"air_release": 0.0, "air_content_atm": 0.02},
+    "constant air 5 %": {"air_release": 0.0, "air_content_atm": 0.05},
+    "release: absorption 30 s": {"air_absorption_time_constant_s": 30.0},
+    "release: 5 % below 2.5 bar": {"air_content_low_atm": 0.05},
+    "release: 10 % below 2.5 bar": {"air_content_low_atm": 0.10},
+    "release: 10 %, dissolved above 5 bar": {"air_content_low_atm": 0.10, "air_dissolution_pressure_pa": 5e5},
+    "release: 10 %, above 7 bar": {"air_content_low_atm": 0.10, "air_dissolution_pressure_pa": 7e5},
+    "release: 10 %, above 5 bar, absorption 30 s": {"air_content_low_atm": 0.10, "air_dissolution_pressure_pa": 5e5,
+                                                    "air_absorption_time_constant_s": 30.0},
+    "release: 10 %, above 5 bar, absorption 30 s, release 2 s": {
+        "air_content_low_atm": 0.10, "air_dissolution_pressure_pa": 5e5, "air_absorption_time_constant_s": 30.0,
+        "air_release_time_constant_s": 2.0},
     "F_c x2": {"coulomb_friction_n": 2.0 * LAB.params().coulomb_friction_n},
     "B_v x0.5": {"viscous_friction_positive_n_s_m": 0.5 * LAB.params().viscous_friction_positive_n_s_m,
                  "viscous_friction_negative_n_s_m": 0.5 * LAB.params().viscous_friction_negative_n_s_m},
@@ -86,9 +100,14 @@ SENSITIVITY = {
     "eta -2 / +2 %": {"efficiency_offset_piston": -0.02, "efficiency_offset_rod": 0.02},
     "beta_F 10 000 bar": {"oil_bulk_modulus_pa": 1e9},
 }
-"""Model changes tried on top of the preset: the air content of figure 2.7 (0.5-2 %) and past
-it, section 2.2.2's friction, section 2.2.3's lower measured damping, figure 2.14's +-2 %
-efficiencies and section 2.1.6's unfitted oil stiffness."""
+"""Model changes tried on top of the preset: the thesis' constant air content (figure 2.7's
+0.5-2 % and past it), the air-release option's parameters past their fit (what the lab's
+figures would need), section 2.2.2's friction, section 2.2.3's lower measured damping,
+figure 2.14's +-2 % efficiencies and section 2.1.6's unfitted oil stiffness."""
+
+
+PAIR = ("cons+ quintic from 100 mm", "cons+ quintic from 650 mm")
+"""The pair of section 8.3.1's pressure effect (lab 52.9 / 19.0 mm/s)."""
 
 
 def run(test: LabTest, kwargs: dict, seeds: range) -> dict[str, np.ndarray]:
@@ -128,7 +147,8 @@ def main(argv: list[str] | None = None) -> int:
     began = time.time()
     results: dict[tuple[str, str], dict[str, np.ndarray]] = {}
     for name, kwargs in conditions().items():
-        seeds = range(1) if name == "ideal" else range(args.seeds if name in ("lab", "sensor_noise=True") else args.ablation_seeds)
+        many = ("lab", "sensor_noise=True", "lab, constant air (no air release)")
+        seeds = range(1) if name == "ideal" else range(args.seeds if name in many else args.ablation_seeds)
         for test in TESTS:
             results[(name, test.label)] = run(test, kwargs, seeds)
     rows = []
@@ -139,6 +159,7 @@ def main(argv: list[str] | None = None) -> int:
             "preset v": _spread(lab["v"]), "preset/lab": "-" if test.lab_velocity_mm_s is None
             else f"{lab['v'].mean() / test.lab_velocity_mm_s:.2f}",
             "noise v": _spread(results[("sensor_noise=True", test.label)]["v"]),
+            "without air release v": _spread(results[("lab, constant air (no air release)", test.label)]["v"]),
             "ideal v": _spread(results[("ideal", test.label)]["v"]),
             "lab x": "-" if test.lab_position_mm is None else f"{test.lab_position_mm:.2f}",
             "preset x": _spread(lab["x"], 2),
@@ -148,7 +169,8 @@ def main(argv: list[str] | None = None) -> int:
             "source": test.source,
         })
     columns = [(k, k) for k in rows[0]]
-    print(f"seeds: {args.seeds} (lab, sensor_noise=True), {args.ablation_seeds} (ablations), 1 (ideal)\n")
+    print(f"seeds: {args.seeds} (lab with and without air release, sensor_noise=True), {args.ablation_seeds} "
+          "(ablations), 1 (ideal)\n")
     print(format_table(rows, columns))
     ablation_rows = []
     for test in TESTS:
@@ -159,17 +181,23 @@ def main(argv: list[str] | None = None) -> int:
     print("\nrms velocity error, mean over seeds (mm/s)\n")
     print(format_table(ablation_rows, [(k, k) for k in ablation_rows[0]]))
     if not args.no_sensitivity:
-        quintics = [t for t in TESTS if t.kind == "quintic" and t.lab_velocity_mm_s is not None]
+        quintics = [t for t in TESTS if t.lab_velocity_mm_s is not None]
         sensitivity_rows = []
         for name, change in SENSITIVITY.items():
             kwargs = {**lab_env_kwargs(), "params": dataclasses.replace(LAB.params(), **change)}
             row = {"preset with": name}
+            velocity = {}
             for test in quintics:
                 r = run(test, kwargs, range(1))
+                velocity[test.label] = r["v"][0]
                 row[test.label] = f"{r['v'][0]:.1f} (p_low {r['p_low'][0]:.1f})"
+            row["100 / 650 mm"] = f"{velocity[PAIR[0]] / velocity[PAIR[1]]:.2f}"
+            row["within 30 %"] = str(sum(abs(velocity[t.label] / t.lab_velocity_mm_s - 1.0) <= 0.3 for t in quintics))
             sensitivity_rows.append(row)
         lab_row = {"preset with": "lab (table 9.3, section 8.3)"}
         lab_row.update({t.label: f"{t.lab_velocity_mm_s:.1f}" for t in quintics})
+        lab_row["100 / 650 mm"] = f"{52.9 / 19.0:.2f}"
+        lab_row["within 30 %"] = str(len(quintics))
         sensitivity_rows.append(lab_row)
         print("\nrms velocity error mm/s (mean lowest chamber pressure bar), seed 0\n")
         print(format_table(sensitivity_rows, [(k, k) for k in sensitivity_rows[0]]))
