@@ -8,9 +8,10 @@ solution for error control; one LU factorisation per step length.
 
 - **What it integrates.** The servo (eq. 2.15) and the two spools (first-order lags) are linear
   and driven by the input alone, so they are advanced in closed form (:func:`exact_states`)
-  and enter the other states as known functions of time: the W-method runs on the ten
-  :data:`IMPLICIT_STATES`. Its Jacobian comes from forward differences of the model's
-  right-hand side, 5 coloured evaluations for 10 states (:data:`JACOBIAN_SPARSITY`), and
+  and enter the other states as known functions of time: the W-method runs on the fourteen
+  :data:`IMPLICIT_STATES` (the last four the air-release option's free air). Its Jacobian
+  comes from forward differences of the model's right-hand side, 5 coloured evaluations for
+  the 10 states with columns (:data:`JACOBIAN_SPARSITY`; the free air is explicit), and
   serves :data:`MAX_JACOBIAN_AGE` accepted steps, across control periods.
 - **Step control.** Steps are at most ``duration / substeps``; each is accepted when its
   error estimate is within :data:`ABSOLUTE_TOLERANCE` + :data:`RELATIVE_TOLERANCE` |x| in

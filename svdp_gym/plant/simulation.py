@@ -70,7 +70,7 @@ def _as_vector(value, name: str, size: int) -> np.ndarray:
 
 
 def _checked_state(state, name: str, model: PlantModel) -> np.ndarray:
-    """A copy of ``state`` if it is a finite (14,) vector with the piston inside the stroke."""
+    """A copy of ``state`` if it is a finite (18,) vector with the piston inside the stroke."""
     x = _as_vector(state, name, N_STATES)
     if not np.all(np.isfinite(x)):
         bad = [STATE_NAMES[i] for i in np.flatnonzero(~np.isfinite(x))]
@@ -108,7 +108,7 @@ def simulate(x0: np.ndarray, inputs: np.ndarray, model: PlantModel | SvdpParamet
     :data:`RELATIVE_TOLERANCE` times ``tolerance_scale`` (in [1e-4, 1]; 0.02 agrees with Radau at
     rtol 1e-8 to some 1e-3 bar, benchmarks/switching_accuracy.py ``--reference tight``).
 
-    Returns the states after each period, shape (N, 14); rows after a non-finite state are NaN.
+    Returns the states after each period, shape (N, 18); rows after a non-finite state are NaN.
     Inputs are used as given (no clipping), but must be finite; ``x0`` must be finite with the
     piston inside the stroke. The same steps as :class:`SvdpPlant` from a reset.
     """
