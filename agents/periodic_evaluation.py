@@ -23,7 +23,7 @@ class PeriodicEvaluation(BaseCallback):
     """Like SB3's EvalCallback, on the validation suite: every ``config.eval_freq`` agent steps
     (and at the end) run the deterministic policy on :func:`validation_sample` (1 ms env, default
     reward), append the metrics to ``evaluations.csv``, record them in the SB3 logger as
-    ``eval/<key>`` (CSV, stdout and, with ``--tensorboard``, TensorBoard) and keep
+    ``eval/<key>`` (CSV; stdout with ``--verbose``, TensorBoard with ``--tensorboard``) and keep
     ``best_model.zip``: the lowest geometric-mean rms velocity error among the evaluations
     without a termination that exceed the pressure limit no more than ``limit_ref`` (the
     residual baseline's figures on the same sample, for plain RL the better thesis set's:
@@ -102,7 +102,7 @@ class PeriodicEvaluation(BaseCallback):
         plot_learning_curve(self.path, title=self.config.label)
         if self.verbose:
             kept = (f"best so far {self.best_at[1]:.3f} at {self.best_at[0]} steps" if self.best_at is not None
-                    else "no best yet (pressure limit above the reference's)")
+                    else "no best yet (a termination or the pressure limit beyond the reference's)")
             print(f"eval at {self.num_timesteps} steps: rms v err / conservative {m['rms_velocity_error_ratio']:.3f} "
                   f"on the validation sample ({len(self.case_names)} cases), {kept}"
                   f"{' (new best)' if best else ''}; {time.time() - t0:.0f} s", flush=True)
