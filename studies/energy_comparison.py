@@ -1,6 +1,7 @@
 """The SvDP against the valve-cylinder it is meant to replace: shaft energy per test case.
 
-    python -m studies.energy_comparison [--cases all|nominal|PATTERN ...] [--episodes N] [--out runs/energy_comparison]
+    python -m studies.energy_comparison [--cases all|nominal|PATTERN ...] [--episodes N] [--no-agents]
+                                        [--out runs/energy_comparison] [--report-only]
 
 Runs every case of the TEST suite (``svdp_gym.protocol.suites``: the thesis and held-out
 trajectories under ideal sensors, sensor noise, randomised plants and both, its seeds) with,
@@ -161,7 +162,14 @@ def main(argv: list[str] | None = None) -> None:
                         help=f"seeds per stochastic case (default: the suite's {DEFAULT_EPISODES})")
     parser.add_argument("--no-agents", action="store_true", help="only the baselines (no torch)")
     parser.add_argument("--out", type=Path, default=Path("runs/energy_comparison"))
+    parser.add_argument("--report-only", action="store_true",
+                        help="write the table and plot again from OUT/table.json, running no episodes")
     args = parser.parse_args(argv)
+    if args.report_only:
+        from studies.energy_report import rewrite
+        rewrite(args.out)
+        print((args.out / "table.md").read_text())
+        return
     if args.episodes is not None and args.episodes < 1:
         parser.error(f"--episodes must be an integer >= 1, got {args.episodes}")
     try:

@@ -82,6 +82,35 @@ def _summary_lines(summ: dict[str, dict[str, Any]]) -> list[str]:
     return lines
 
 
+def _by_case_lines(rows: list[dict[str, Any]]) -> list[str]:
+    """One line per case: the valve-cylinder's tracking and shaft energy, each SvDP policy's
+    rms velocity error and ratio (in parentheses where it tracks worse), the loss."""
+    policies = list(dict.fromkeys(r["policy"] for r in rows if "ratio_shaft_ls" in r))
+    lines = ["| case | VC-LS e_v mm/s | VC-LS shaft in kJ | " + " | ".join(
+        f"{p.removeprefix('svdp_')} e_v / shaft ratio" for p in policies) + " | largest loss vs VC-LS |",
+             "|" + "---|" * (len(policies) + 4)]
+    for case in dict.fromkeys(r["case"] for r in rows):
+        mine = {r["policy"]: r for r in rows if r["case"] == case}
+        if "vc_load_sensing" not in mine:
+            continue
+        vc = mine["vc_load_sensing"]
+        cells = [case, f"{vc['rms_velocity_error_mm_s']:.2f}", f"{vc['shaft_energy_in_j'] / 1e3:.2f}"]
+        for p in policies:
+            r = mine.get(p)
+            cells.append("" if r is None else
+                         f"{r['rms_velocity_error_mm_s']:.2f} / {_pct(r['ratio_shaft_ls'], r['tracks_as_well_ls'])}")
+        losses = Counter(r["largest_loss_ls"] for r in mine.values() if "largest_loss_ls" in r)
+        cells.append(", ".join(losses))
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
+def rewrite(out: Path) -> None:
+    """Write the files again from ``out/table.json`` (after a change of the report, no episodes)."""
+    data = json.loads((out / "table.json").read_text())
+    write(data["rows"], data["skipped"], out, reduced=data["reduced"], wall_s=data["wall_s"])
+
+
 def write(rows: list[dict[str, Any]], skipped: dict[str, str], out: Path, reduced: str | None = None,
           wall_s: float | None = None) -> None:
     """Write the four files into ``out`` (module docstring)."""
@@ -106,7 +135,7 @@ def write(rows: list[dict[str, Any]], skipped: dict[str, str], out: Path, reduce
               "of hydraulic energy; in parentheses where the SvDP policy tracks worse than the valve-cylinder "
               f"(rms velocity error, episodes ended early). Largest loss: the term of VC-LS minus SvDP that is "
               "largest (load, valve, relief, check valves, leakage, pump volumetric, pump mechanical, other).", "",
-              *_summary_lines(summ), "",
+              *_summary_lines(summ), "", "By case (SvDP / VC-LS shaft energy in):", "", *_by_case_lines(rows), "",
               f"Bertelsen and Madsen (2013): {100 * BERTELSEN_MADSEN_RATIOS[0]:.1f} % and "
               f"{100 * BERTELSEN_MADSEN_RATIOS[1]:.1f} % (their two scenarios; a sanity range, not a target).", "",
               f"Hydraulic energy integrated from the recorded states against the ledger: at most {100 * check:.3f} % apart."]
@@ -147,9 +176,10 @@ def plot(rows: list[dict[str, Any]], path: Path) -> None:
     top.set_ylabel("shaft energy in [J]")
     top.legend(fontsize=7, ncol=3)
     bottom.set_ylabel("SvDP / VC-LS shaft energy [%]")
-    bottom.set_ylim(0, 70)
+    ratios = [100 * r["ratio_shaft_ls"] for r in rows if "ratio_shaft_ls" in r]
+    bottom.set_ylim(0, max([70.0, *(1.05 * v for v in ratios)]))
     bottom.legend(fontsize=6, ncol=3)
     bottom.set_xticks(x + 0.4 - width / 2, cases, rotation=60, ha="right", fontsize=6)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=90)
     plt.close(fig)
