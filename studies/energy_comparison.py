@@ -184,7 +184,7 @@ def main(argv: list[str] | None = None) -> None:
     if args.no_agents:
         reduced = (reduced + "; " if reduced else "reduced run: ") + "no agents (--no-agents)"
     if reduced:
-        print(reduced.upper(), flush=True)
+        print(f"*** {reduced} ***", flush=True)
     start = time.perf_counter()
     rows, skipped = run(cases, agents=not args.no_agents, log=lambda line: print(line, flush=True))
     wall_s = time.perf_counter() - start
