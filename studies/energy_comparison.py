@@ -153,6 +153,18 @@ def run(cases: Sequence[Case], agents: bool = True, log=print) -> tuple[list[dic
     return rows, skipped
 
 
+def _revision() -> str | None:
+    """The checkout's commit at the start (with "+changes" if files differ from it), for the report."""
+    import subprocess
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True)
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
+                               text=True, check=True)
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    return head.stdout.strip() + ("+changes" if dirty.stdout.strip() else "")
+
+
 def main(argv: list[str] | None = None) -> None:
     from studies.energy_report import write
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -185,10 +197,11 @@ def main(argv: list[str] | None = None) -> None:
         reduced = (reduced + "; " if reduced else "reduced run: ") + "no agents (--no-agents)"
     if reduced:
         print(f"*** {reduced} ***", flush=True)
+    revision = _revision()
     start = time.perf_counter()
     rows, skipped = run(cases, agents=not args.no_agents, log=lambda line: print(line, flush=True))
     wall_s = time.perf_counter() - start
-    write(rows, skipped, args.out, reduced=reduced, wall_s=wall_s)
+    write(rows, skipped, args.out, reduced=reduced, wall_s=wall_s, revision=revision)
     print((args.out / "table.md").read_text())
 
 

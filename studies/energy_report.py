@@ -108,11 +108,12 @@ def _by_case_lines(rows: list[dict[str, Any]]) -> list[str]:
 def rewrite(out: Path) -> None:
     """Write the files again from ``out/table.json`` (after a change of the report, no episodes)."""
     data = json.loads((out / "table.json").read_text())
-    write(data["rows"], data["skipped"], out, reduced=data["reduced"], wall_s=data["wall_s"])
+    write(data["rows"], data["skipped"], out, reduced=data["reduced"], wall_s=data["wall_s"],
+          revision=data.get("revision"))
 
 
 def write(rows: list[dict[str, Any]], skipped: dict[str, str], out: Path, reduced: str | None = None,
-          wall_s: float | None = None) -> None:
+          wall_s: float | None = None, revision: str | None = None) -> None:
     """Write the four files into ``out`` (module docstring)."""
     out.mkdir(parents=True, exist_ok=True)
     summ = summary(rows)
@@ -124,7 +125,7 @@ def write(rows: list[dict[str, Any]], skipped: dict[str, str], out: Path, reduce
         writer.writeheader()
         writer.writerows(rows)
     (out / "table.json").write_text(json.dumps({
-        "reduced": reduced, "wall_s": wall_s, "skipped": skipped, "summary": summ, "rows": rows,
+        "reduced": reduced, "wall_s": wall_s, "revision": revision, "skipped": skipped, "summary": summ, "rows": rows,
         "bertelsen_madsen": list(BERTELSEN_MADSEN_RATIOS), "hydraulic_quadrature_max_rel_error": check,
         "gear_pump_losses": vars(GEAR_PUMPS), "axial_pump_losses": vars(AXIAL_PISTON_PUMP)}, indent=1))
     lines = []
@@ -144,7 +145,7 @@ def write(rows: list[dict[str, Any]], skipped: dict[str, str], out: Path, reduce
     else:
         lines += ["", "Every selected case ran on both architectures."]
     if wall_s is not None:
-        lines += ["", f"Wall time: {wall_s:.0f} s."]
+        lines += ["", f"Wall time: {wall_s:.0f} s" + (f", at commit {revision}." if revision else ".")]
     (out / "table.md").write_text("\n".join(lines) + "\n")
     plot(rows, out / "energy.png")
 
