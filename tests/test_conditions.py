@@ -50,8 +50,8 @@ def test_preset_noise_gives_the_rigs_5_8_mm_s_through_sa2_and_the_filter():
 @pytest.mark.slow
 def test_preset_estimate_in_the_closed_loop_has_the_documented_error():
     """The conservative positive controller on its quintic in the preset: the velocity it is fed
-    is off the true one by the rig's 5.8 mm/s over the evaluation window (measured 5.72 mm/s
-    on seed 0, 5.57-5.78 on seeds 0-2; bound +-0.6 mm/s)."""
+    is off the true one by the rig's 5.8 mm/s over the evaluation window (measured 5.75 mm/s
+    on seed 0, 5.55-5.79 on seeds 0-2, with the air-release fluid; bound +-0.6 mm/s)."""
     import baselines
     from svdp_gym.protocol.rollout import rollout
 

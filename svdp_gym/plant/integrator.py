@@ -39,7 +39,7 @@ from numba import njit
 
 from svdp_gym.constants import CONTROL_PERIOD_S
 from svdp_gym.plant.model import (
-    N_ALGEBRAIC, N_POWER, N_QUADRATURE, N_STATES, N_STORAGE, P_MDT, P_PATM, X_POS, X_PP, X_PRP, X_VEL,
+    N_ALGEBRAIC, N_POWER, N_QUADRATURE, N_STATES, N_STORAGE, P_ARM, P_MDT, P_PATM, X_POS, X_PP, X_PRP, X_VEL,
     quadrature_into, rhs_into, storage_into,
 )
 from svdp_gym.plant.jacobian import (  # noqa: F401 (re-exported)
@@ -51,6 +51,10 @@ from svdp_gym.plant.stepper import (  # noqa: F401 (re-exported)
 
 MAX_JACOBIAN_AGE = 2
 """Accepted steps one Jacobian serves (a W-method keeps its order with any Jacobian)."""
+AIR_RELEASE_TOLERANCE_SCALE = 0.7
+"""Factor on the error bounds while the air-release option is on: its softer fluid took one run
+of the switching sweep from 100 mm to 0.212 bar rms in p_p against Radau at the plant's bounds
+(0.096 bar at 0.7; docs/lab.md, "Fluid model")."""
 MIN_STEP_FRACTION = 2.0 ** -14
 """Shortest step, as a fraction of the longest: a step this short is accepted as it is."""
 _SAFETY = 0.9
@@ -140,6 +144,8 @@ def advance_within(x, u, pv, tabs, duration, substeps, energy, work, tolerance_s
     """:func:`advance` with the error bounds scaled by ``tolerance_scale`` (1: the plant's;
     0.02 makes the reference runs of benchmarks/switching_accuracy.py)."""
     jac, lu, piv, control, x_cache, alg_cache, f_cache, counters = work
+    if pv[P_ARM] != 0.0:
+        tolerance_scale = tolerance_scale * AIR_RELEASE_TOLERANCE_SCALE
     alg = np.empty(N_ALGEBRAIC)
     f0 = np.empty(N_STATES)
     fj = np.empty(N_STATES)
