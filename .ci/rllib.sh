@@ -14,4 +14,4 @@ python -m pip install --upgrade pip >/dev/null
 pip install torch==2.13.0 "ray[rllib]>=2.60,<3" stable-baselines3 pytest pyyaml -e .
 pip list 2>/dev/null | grep -iE '^(ray|gymnasium|torch|numpy|stable.baselines3) '
 python -m pytest tests/test_rllib.py tests/test_env.py -m "not slow" -q
-python -m pytest tests/test_rllib_benchmark.py -q
+python -m pytest tests/test_rllib_benchmark.py -m distributed -q   # -m: the default addopts deselect the distributed marker

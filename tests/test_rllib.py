@@ -33,7 +33,7 @@ BATCH = 400
 
 @pytest.fixture(scope="module")
 def ray_session():
-    ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False, configure_logging=False)
+    ray.init(address="local", num_cpus=1, include_dashboard=False, log_to_driver=False, configure_logging=False)
     yield
     ray.shutdown()
 

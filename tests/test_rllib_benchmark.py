@@ -38,7 +38,7 @@ CASES = ["positive/thesis_quintic/nominal", "negative/thesis_quintic/nominal"]
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
     """A PPO algorithm after one iteration on the positive id, and its checkpoint."""
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
     config = (PPOConfig().environment(rp.ENV_OF["positive"], env_config=ENV_CONFIG)
               .env_runners(num_env_runners=0)
               .training(train_batch_size_per_learner=400, minibatch_size=100, num_epochs=1)

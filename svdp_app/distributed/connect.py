@@ -38,7 +38,7 @@ def connect(address: str = LOCAL, num_cpus: int | None = None) -> bool:
     if ray.is_initialized():
         return False
     if address == LOCAL:
-        ray.init(num_cpus=num_cpus, include_dashboard=False)
+        ray.init(address="local", num_cpus=num_cpus, include_dashboard=False)  # a new cluster, never one found on this machine
         return True
     if num_cpus is not None:
         raise ConfigError("--ray-cpus applies to --ray local only (a cluster has the CPUs its nodes started with)")
