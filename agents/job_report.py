@@ -96,7 +96,7 @@ def report_on_test_suite(config: RunConfig, out: Path, model_zip: Path, *, seeds
                          case_globs: Sequence[str] | None = None, workers: int | None = None,
                          progress: bool = True) -> dict[str, Any]:
     """Run the agent at ``model_zip`` and the direction's baselines on :func:`report_subset` (process
-    pool), write ``benchmark.json`` / ``.md`` / ``.png`` in ``out``, print the table and the verdict."""
+    pool, all seeds of a case as one batched env), write ``benchmark.json`` / ``.md`` / ``.png`` in ``out``, print the table and the verdict."""
     n_seeds = int(seeds if seeds is not None else config.test.get("seeds", bm.DEFAULT_EPISODES))
     subset = report_subset(config, n_seeds, case_globs)
     description = subset_description(subset, n_seeds)
@@ -106,7 +106,7 @@ def report_on_test_suite(config: RunConfig, out: Path, model_zip: Path, *, seeds
     print(f"test suite ({description}): {subset.episodes()} episodes per policy, {len(specs)} policies, "
           f"{n_workers} workers", flush=True)
     t0 = time.time()
-    report = bm.run_suite(specs, subset, workers=n_workers, progress=progress, resolver=RESOLVER)
+    report = bm.run_suite(specs, subset, workers=n_workers, progress=progress, resolver=RESOLVER, batched=True)
     line, figures = verdict(report, "agent", description)
     report["verdict"] = {"line": line, **figures, "model": str(model_zip), "wall_s": round(time.time() - t0, 1)}
     bm.write_report(report, out)

@@ -70,9 +70,10 @@ def parser(prog: str = PROG) -> argparse.ArgumentParser:
                          "and/or saved agent paths (no training); with an agent, only the ids of the agents run")
     be.add_argument("--all-ids", action="store_true",
                     help="with --benchmark: every id's cases, also those the agents were not trained for (n/a)")
-    be.add_argument("--batched", action="store_true",
+    be.add_argument("--batched", action=argparse.BooleanOptionalAction, default=None,
                     help="with --benchmark: all seeds of a case in one batched env (svdp_gym.vector), one "
-                         "predict per period")
+                         "predict per period (the default without --ray); --no-batched: one single env per "
+                         "episode (the same report)")
     be.add_argument("--suite", choices=SUITES, default="test",
                     help="with --benchmark / --compare: test (reported figures) or validation (tuning); default test")
     be.add_argument("--suite-episodes", type=int, default=None, metavar="N",

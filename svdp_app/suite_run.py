@@ -1,7 +1,7 @@
 """Run the suites of :mod:`svdp_gym.protocol` on baselines and saved agents (``train.py --benchmark``).
 
     python train.py --benchmark conservative high_performance               # the test suite
-    python train.py --benchmark agents/trained/legacy/sac_SvDP-Positive-v0.zip --suite validation --seeds 3
+    python train.py --benchmark agents/trained/legacy/sac_SvDP-Positive-v0.zip --suite validation --suite-episodes 3
     python -m svdp_app.suite_run --benchmark high_performance --cases 'positive/*' --out runs/hp
 
 A policy is a baseline name (``conservative``, ``high_performance``, ``blended``) or the path
@@ -59,16 +59,19 @@ def agent_directions(specs: Mapping[str, Any]) -> list[str] | None:
 def run_policies(specs: Mapping[str, Any], out: Path, suite: str = "test", seeds: int | None = None,
                  case_globs: Sequence[str] | None = None, workers: int | None = None, progress: bool = True,
                  directions: Sequence[str] | None = None, ray_address: str | None = None, all_ids: bool = False,
-                 batched: bool = False) -> dict:
+                 batched: bool | None = None) -> dict:
     """Run ``specs`` (name -> spec) on the suite (optionally a subset of its cases, see
     :func:`agents.job_report.select_cases`; only the agents' ids unless ``all_ids``), write the
     report into ``out``, print its tables and the verdicts; returns the report. ``ray_address``:
     the episodes run as Ray tasks there (:func:`svdp_app.distributed.run_suite_on_ray`, the same
-    report) instead of in a process pool; ``batched``: all seeds of a case as one batched env."""
+    report) instead of in a process pool; ``batched``: all seeds of a case as one batched env (the
+    same report; the default without Ray, the pool's single envs with ``False``)."""
     if ray_address and workers is not None:
         raise ConfigError("--workers sets the process pool; with --ray the cluster's CPUs run the episodes")
     if ray_address and batched:
         raise ConfigError("--batched runs in the process pool; with --ray the episodes are Ray tasks")
+    if batched is None:
+        batched = not ray_address
     if not all_ids and directions is None:
         directions = agent_directions(specs)
     try:
@@ -112,25 +115,28 @@ def parser() -> argparse.ArgumentParser:
                    help="baseline names (conservative, high_performance, blended) and/or saved agent paths")
     p.add_argument("--suite", choices=bm.SUITES, default="test",
                    help="test (reported figures only) or validation (selection and tuning); default test")
-    p.add_argument("--seeds", type=int, default=None,
+    p.add_argument("--suite-episodes", type=int, default=None, metavar="N",
                    help=f"episodes per stochastic case (default {bm.DEFAULT_EPISODES})")
     p.add_argument("--cases", nargs="+", default=None, metavar="GLOB",
                    help="only the cases matching these globs, e.g. 'positive/*' or '*/thesis_*/nominal'")
     p.add_argument("--out", default=None, help="output directory (default runs/benchmark_<suite>)")
     p.add_argument("--workers", type=int, default=None, help="worker processes (default: all available cores)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--batched", action=argparse.BooleanOptionalAction, default=None,
+                   help="all seeds of a case in one batched env (default without --ray; the same report as "
+                        "--no-batched, the single envs)")
     p.add_argument("--ray", default=None, metavar="ADDRESS",
                    help="run the episodes on Ray: local, auto or ray://host:port (needs the distributed extra)")
     return p
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``--benchmark POLICY ... [--suite] [--seeds] [--cases] [--out] [--workers]``; 2 on a user error."""
+    """``--benchmark POLICY ... [--suite] [--suite-episodes] [--cases] [--out] [--workers]``; 2 on a user error."""
     args = parser().parse_args(argv)
     try:
         run_policies(check_specs(args.benchmark), Path(args.out) if args.out else default_out_dir(args.suite),
-                     args.suite, args.seeds, args.cases, args.workers, progress=not args.no_progress,
-                     ray_address=args.ray)
+                     args.suite, args.suite_episodes, args.cases, args.workers, progress=not args.no_progress,
+                     ray_address=args.ray, batched=args.batched)
     except ValueError as exc:
         print(f"svdp_app.suite_run: error: {exc}", file=sys.stderr)
         return 2
