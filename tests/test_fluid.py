@@ -181,7 +181,8 @@ def ledger_residuals(plant: pl.SvdpPlant) -> tuple[float, float, float]:
     return hydraulic / e["pump_hydraulic_energy_j"], mechanical / gross, e["pump_hydraulic_energy_j"]
 
 
-@pytest.mark.parametrize("start_m, period_ms, valve, seed", [(0.1, 5, True, 0), (0.65, 20, False, 1), (0.375, 1, True, 2)])
+@pytest.mark.parametrize("start_m, period_ms, valve, seed",
+                         [(0.1, 5, True, 0), (0.65, 20, False, 1), (0.375, 1, True, 2)])
 def test_ledger_closes_with_the_option_on(start_m, period_ms, valve, seed):
     # The released air's volume flow against the pressure is part of the compression power
     # (model.quadrature_into), so the hydraulic ledger closes to rounding as with the option

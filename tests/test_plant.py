@@ -497,10 +497,10 @@ def test_step_names_a_non_number_input(which, bad):
 
 
 @pytest.mark.parametrize("x, u, message", [
-    (np.zeros(2), np.zeros(3), r"x must have shape \(14,\), got \(2,\)"),
-    (np.zeros(14), np.zeros(1), r"u must have shape \(3,\), got \(1,\)"),
-    (np.zeros((14, 1)), np.zeros(3), r"x must have shape \(14,\)"),
-    (np.zeros(14), np.zeros(4), r"u must have shape \(3,\)"),
+    (np.zeros(2), np.zeros(3), r"x must have shape \(18,\), got \(2,\)"),
+    (np.zeros(18), np.zeros(1), r"u must have shape \(3,\), got \(1,\)"),
+    (np.zeros((18, 1)), np.zeros(3), r"x must have shape \(18,\)"),
+    (np.zeros(18), np.zeros(4), r"u must have shape \(3,\)"),
 ])
 def test_rhs_and_algebraic_check_shapes(x, u, message):
     for function in (pl.algebraic, lambda x, u: pl.rhs(0.0, x, u)):
@@ -509,7 +509,7 @@ def test_rhs_and_algebraic_check_shapes(x, u, message):
     with pytest.raises(TypeError, match="x must be an array"):
         pl.rhs(0.0, "state", np.zeros(3))
     with pytest.raises(TypeError, match="u must be an array"):
-        pl.rhs(0.0, np.zeros(14), ["a", "b", "c"])
+        pl.rhs(0.0, np.zeros(18), ["a", "b", "c"])
 
 
 def test_rhs_of_a_valid_call_is_reproducible():
@@ -811,7 +811,10 @@ def test_packed_vector_follows_the_declaration():
     base = md.compile_model(P).vector
     for field in dataclasses.fields(SvdpParameters):
         value = getattr(P, field.name)
-        varied = dataclasses.replace(P, **{field.name: value + 0.01 if value == 0.0 else value * 1.01})
+        if field.name == "air_release":  # 0 or 1 only
+            varied = dataclasses.replace(P, air_release=1.0)
+        else:
+            varied = dataclasses.replace(P, **{field.name: value + 0.01 if value == 0.0 else value * 1.01})
         changed = np.flatnonzero(md.compile_model(varied).vector != base)
         if field.name == "servo_speed_limit_rad_s":
             assert changed.size == 0
@@ -837,12 +840,13 @@ def test_structured_w_solve_matches_the_dense_solve():
     rng = np.random.default_rng(7)
     took = {True: 0, False: 0}
     for _ in range(300):
-        jac = np.where(jm.JACOBIAN_SPARSITY, rng.normal(0.0, 1.0, (10, 10)) * 10.0 ** rng.uniform(-2, 6, (10, 10)), 0.0)
-        w = np.eye(10) - 0.4 * 1e-4 * jac
-        factors, piv = w.copy(), np.zeros(10, dtype=np.int64)
+        n = jm.N_IMPLICIT  # 14, the free air's rows hanging on their pressures
+        jac = np.where(jm.JACOBIAN_SPARSITY, rng.normal(0.0, 1.0, (n, n)) * 10.0 ** rng.uniform(-2, 6, (n, n)), 0.0)
+        w = np.eye(n) - 0.4 * 1e-4 * jac
+        factors, piv = w.copy(), np.zeros(n, dtype=np.int64)
         assert jm.w_factor_inplace(factors, piv)
         took[bool(piv[0] == jm.STRUCTURED)] += 1
-        b = rng.normal(size=10)
+        b = rng.normal(size=n)
         z = b.copy()
         jm.w_solve_inplace(factors, piv, z)
         np.testing.assert_allclose(w @ z, b, rtol=0.0, atol=1e-12 * (np.abs(w).max() * np.abs(z).max() + 1.0))

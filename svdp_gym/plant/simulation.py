@@ -23,11 +23,11 @@ from svdp_gym.plant.integrator import (  # noqa: F401 (re-exported)
 )
 from svdp_gym.plant.model import (  # noqa: F401 (re-exported)
     A_BP, A_BPP, A_BR, A_BRP, A_DMEQ, A_EP, A_ER, A_FF, A_FG, A_FS, A_MEQ, A_QP1, A_QP1S, A_QP2, A_QP3, A_QP4,
-    A_QP4S, A_QPL, A_QPP, A_QPV, A_QR1, A_QR1S, A_QR2, A_QR3, A_QR4, A_QR4S, A_QRL, A_QRP, A_QRV,
-    ALGEBRAIC_NAMES, N_ALGEBRAIC, N_INPUTS, N_POWER, N_STATES, N_STORAGE, POWER_NAMES, STATE_NAMES, STATE_SCALE,
-    STORAGE_NAMES, X_EP, X_EPP, X_ER, X_ERP, X_POS, X_PP, X_PPP, X_PR, X_PRP, X_QP1, X_QP4, X_QR1, X_QR4, X_SPP,
-    X_SPR, X_VEL, X_W, X_WD, PlantModel, algebraic_into, as_model, chamber_volumes, compile_model, derivative_into, power_into, rhs_into,
-    storage_into,
+    A_QP4S, A_QPL, A_QPP, A_QPV, A_QR1, A_QR1S, A_QR2, A_QR3, A_QR4, A_QR4S, A_QRL, A_QRP, A_QRV, A_RP, A_RPP,
+    A_RR, A_RRP, A_VP, A_VPP, A_VR, A_VRP, ALGEBRAIC_NAMES, N_ALGEBRAIC, N_INPUTS, N_POWER, N_STATES, N_STORAGE,
+    POWER_NAMES, STATE_NAMES, STATE_SCALE, STORAGE_NAMES, X_EP, X_EPP, X_ER, X_ERP, X_POS, X_PP, X_PPP, X_PR, X_PRP,
+    X_QP1, X_QP4, X_QR1, X_QR4, X_SPP, X_SPR, X_VEL, X_W, X_WD, PlantModel, algebraic_into, as_model, chamber_volumes,
+    compile_model, derivative_into, power_into, rhs_into, storage_into,
 )
 from svdp_gym.plant.components import equilibrium_free_air
 from svdp_gym.plant.parameters import SvdpParameters
@@ -38,10 +38,11 @@ __all__ = [
     'N_ENERGY', 'RELATIVE_TOLERANCE', 'Workspace', 'advance', 'advance_within', 'exact_states', 'jacobian_into',
     'run_open_loop', 'A_BP', 'A_BPP', 'A_BR', 'A_BRP', 'A_DMEQ', 'A_EP', 'A_ER', 'A_FF', 'A_FG', 'A_FS',
     'A_MEQ', 'A_QP1', 'A_QP1S', 'A_QP2', 'A_QP3', 'A_QP4', 'A_QP4S', 'A_QPL', 'A_QPP', 'A_QPV', 'A_QR1',
-    'A_QR1S', 'A_QR2', 'A_QR3', 'A_QR4', 'A_QR4S', 'A_QRL', 'A_QRP', 'A_QRV', 'ALGEBRAIC_NAMES',
+    'A_QR1S', 'A_QR2', 'A_QR3', 'A_QR4', 'A_QR4S', 'A_QRL', 'A_QRP', 'A_QRV', 'A_RP', 'A_RPP', 'A_RR', 'A_RRP',
+    'A_VP', 'A_VPP', 'A_VR', 'A_VRP', 'ALGEBRAIC_NAMES',
     'N_ALGEBRAIC', 'N_INPUTS', 'N_POWER', 'N_STATES', 'N_STORAGE', 'POWER_NAMES', 'STATE_NAMES',
-    'STATE_SCALE', 'STORAGE_NAMES', 'X_EP', 'X_EPP', 'X_ER', 'X_ERP', 'X_POS', 'X_PP', 'X_PPP', 'X_PR', 'X_PRP', 'X_QP1', 'X_QP4', 'X_QR1',
-    'X_QR4', 'X_SPP', 'X_SPR', 'X_VEL', 'X_W', 'X_WD', 'PlantModel', 'algebraic_into', 'as_model',
+    'STATE_SCALE', 'STORAGE_NAMES', 'X_EP', 'X_EPP', 'X_ER', 'X_ERP', 'X_POS', 'X_PP', 'X_PPP', 'X_PR', 'X_PRP',
+    'X_QP1', 'X_QP4', 'X_QR1', 'X_QR4', 'X_SPP', 'X_SPR', 'X_VEL', 'X_W', 'X_WD', 'PlantModel', 'algebraic_into', 'as_model',
     'chamber_volumes', 'compile_model', 'derivative_into', 'power_into', 'rhs_into', 'storage_into',
     'DEFAULT_SUBSTEPS', 'END_STOP_MARGIN_M', 'simulate', 'rhs', 'algebraic', 'rest_state', 'StepClipping', 'SvdpPlant'
 ]
