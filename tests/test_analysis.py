@@ -98,7 +98,7 @@ def test_table_5_1_holding_state(model, position):
 
 def poles(op, model):
     """Eigenvalues of the frozen-position Jacobian at ``op``, nearest zero first."""
-    free = [i for i in range(md.N_STATES) if i != md.X_POS]
+    free = [int(i) for i in an.FREE_STATES]  # all but the position and the free air
     eigenvalues = np.linalg.eigvals(an.state_jacobian(op.state, op.inputs, model)[np.ix_(free, free)])
     return eigenvalues[np.argsort(np.abs(eigenvalues))]
 

@@ -139,7 +139,7 @@ def simulate(x0: np.ndarray, inputs: np.ndarray, model: PlantModel | SvdpParamet
 def rhs(t: float, x: np.ndarray, u: np.ndarray, model: PlantModel | SvdpParameters | None = None) -> np.ndarray:
     """dx/dt of the full nonlinear model (t is unused: the plant is time invariant).
 
-    ``x`` of shape (14,) and ``u`` of shape (3,), else TypeError / ValueError naming them."""
+    ``x`` of shape (18,) and ``u`` of shape (3,), else TypeError / ValueError naming them."""
     m = as_model(model)
     dx = np.empty(N_STATES)
     rhs_into(_as_vector(x, "x", N_STATES), _as_vector(u, "u", N_INPUTS), m.vector, m.arrays, np.empty(N_ALGEBRAIC),
