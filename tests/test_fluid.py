@@ -227,3 +227,22 @@ def test_option_on_matches_the_radau_reference(case):
         assert rms(fast[:, index] - ref[:, index]) / BAR < bound, pl.STATE_NAMES[index]
     for index in AIR:
         assert np.max(np.abs(fast[:, index] - ref[:, index])) < 1e-5, pl.STATE_NAMES[index]
+
+
+@pytest.mark.parametrize("period_ms, seed", [(7, 3), (2, 0), (13, 1)])
+def test_option_on_untuned_switching_from_100_mm_stays_within_bounds(period_ms, seed):
+    # The sweep of benchmarks/switching_accuracy.py from 100 mm, valve shut, against the fast
+    # integrator at a fiftieth of its bounds (within 0.003 bar of Radau). (7 ms, seed 3) is
+    # the sweep's worst run with the option: 0.212 bar in p_p against Radau at the plant's
+    # bounds, 0.096 bar at 0.7 of them (integrator.AIR_RELEASE_TOLERANCE_SCALE). Bounds:
+    # appendix B.4's 1 % and 0.2 bar, 0.3 bar on the pump side.
+    model = pl.compile_model(ON)
+    segments = analysis.bang_bang_segments(period_ms, False, seed, ON.servo_speed_limit_rad_s, 1.0)
+    x0 = pl.rest_state(0.1, model)
+    inputs = analysis.segment_inputs(segments)
+    fast = pl.simulate(x0, inputs, model)
+    tight = pl.simulate(x0, inputs, model, tolerance_scale=0.02)
+    peak = np.max(np.abs(tight[:, pl.X_VEL]))
+    assert rms(fast[:, pl.X_VEL] - tight[:, pl.X_VEL]) / peak < 0.01
+    for index, bound in ((md.X_PP, 0.2), (md.X_PR, 0.2), (md.X_PPP, 0.3), (md.X_PRP, 0.3)):
+        assert rms(fast[:, index] - tight[:, index]) / BAR < bound, pl.STATE_NAMES[index]
