@@ -9,7 +9,9 @@ Each argument is ``label=glob`` (one csv per training seed: ``seed_<k>.csv``, or
 ``evaluations.csv``, named by its folder). A row per evaluation step (at most
 ``--points`` of them, spread evenly in log steps, the last always kept) gives the seeds' mean
 wall time since the run's start, each seed's sample aggregate (geometric mean over the sample's
-cases of the rms velocity error over the conservative set's) and their median. Seeds evaluated
+cases of the rms velocity error over the conservative set's; ``*``: the sample went above 25 bar,
+which bars the checkpoint from ``best_model.zip`` where the better thesis set stays below) and
+their median. Seeds evaluated
 at other steps are matched on the step count; a seed without that step shows "-".
 """
 from __future__ import annotations
@@ -24,12 +26,14 @@ from pathlib import Path
 from typing import Sequence
 
 RATIO = "rms_velocity_error_ratio"
+ABOVE = "time_above_limit_s"
 
 
-def read_curve(path: str | Path) -> dict[int, tuple[float, float]]:
-    """step -> (wall s, sample ratio) of one ``evaluations.csv``."""
+def read_curve(path: str | Path) -> dict[int, tuple[float, float, bool]]:
+    """step -> (wall s, sample ratio, whether the sample went above 25 bar) of one ``evaluations.csv``."""
     with open(path, newline="") as f:
-        return {int(float(r["timesteps"])): (float(r["wall_s"]), float(r[RATIO])) for r in csv.DictReader(f)}
+        return {int(float(r["timesteps"])): (float(r["wall_s"]), float(r[RATIO]), float(r[ABOVE]) > 0.0)
+                for r in csv.DictReader(f)}
 
 
 def pick_steps(steps: Sequence[int], points: int) -> list[int]:
@@ -59,9 +63,9 @@ def table(label: str, paths: Sequence[str], points: int) -> str:
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for s in steps:
         here = [c[s] for c in curves.values() if s in c]
-        cells = [f"{c[s][1]:.3f}" if s in c else "-" for c in curves.values()]
-        lines.append(f"| {s:,} | {statistics.mean(w for w, _ in here):.0f} | " + " | ".join(cells)
-                     + f" | {statistics.median(r for _, r in here):.3f} |")
+        cells = [f"{c[s][1]:.3f}" + ("*" if c[s][2] else "") if s in c else "-" for c in curves.values()]
+        lines.append(f"| {s:,} | {statistics.mean(h[0] for h in here):.0f} | " + " | ".join(cells)
+                     + f" | {statistics.median(h[1] for h in here):.3f} |")
     return "\n".join(lines) + "\n"
 
 
