@@ -17,7 +17,7 @@ from svdp_gym import plant as pl
 from svdp_gym.plant import analysis
 from svdp_gym.plant import components as c
 from svdp_gym.plant import model as md
-from svdp_gym.plant.parameters import NOMINAL, SvdpParameters
+from svdp_gym.plant.parameters import NOMINAL
 
 BAR = 1e5
 RPM = math.pi / 30.0
