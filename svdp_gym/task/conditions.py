@@ -32,7 +32,7 @@ the Coulomb friction's position dependence (section 2.2.2) and the "nonlinear fr
 positive velocity (appendix B.3), and the pump-map errors behind the model's pressure levels
 (section 2.2.3). docs/lab.md compares the preset with table 9.3.
 
-Use: ``gym.make(env_id, conditions="lab", ...)``: the env puts the loaded servo on top of the
+Use: ``gym.make(env_id, conditions="lab", ...)``: the env puts the loaded servo (and the fluid) on top of the
 user's ``params`` and of every randomised draw (``svdp_gym.task.arguments``); an explicit
 ``sensor_noise`` replaces the preset's sensor. ``gym.make(env_id, **lab_env_kwargs())`` gives the
 preset alone (there a user ``params`` would replace the preset's whole entry).
@@ -132,6 +132,6 @@ def lab_env_kwargs() -> dict[str, Any]:
 
     Merged as ``{**lab_env_kwargs(), **user_kwargs}``, a user ``params`` or ``sensor_noise``
     replaces the lab's whole entry; ``conditions="lab"`` composes instead (``LAB.params(base)``
-    puts the loaded servo on other parameters).
+    puts the loaded servo and the air-release fluid on other parameters).
     """
     return LAB.env_kwargs()
