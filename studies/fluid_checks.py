@@ -9,6 +9,11 @@ step tests of section 2.2.3 (appendix B.4), the tests the option's dissolution p
 taken from.
 
     python -m studies.fluid_checks [--repeats 5] [--seeds 0 1 2 3 4] [--reference tight|radau]
+    python -m studies.fluid_checks --free-air    # only the free air over the lab quintics
+
+``--free-air`` prints, for the lab preset's quintic tests (seed 0), the mean free air of each
+chamber over the evaluation window and at its start, with the fitted parameters and with the
+10 % / 5 bar variants of docs/lab.md.
 """
 from __future__ import annotations
 
@@ -99,13 +104,59 @@ def ledger(seeds: tuple[int, ...]) -> None:
           f"mechanical <= {worst[1]:.1e} of its gross terms")
 
 
+FREE_AIR_VARIANTS = {
+    "fitted": {},
+    "10 %, 5 bar, absorption 5 s": {"air_content_low_atm": 0.10, "air_dissolution_pressure_pa": 5e5},
+    "10 %, 5 bar, absorption 30 s": {"air_content_low_atm": 0.10, "air_dissolution_pressure_pa": 5e5,
+                                     "air_absorption_time_constant_s": 30.0},
+}
+
+
+def free_air_in_windows() -> None:
+    """Mean free air (%) of the piston / rod chamber over each lab quintic's evaluation window."""
+    import gymnasium as gym
+
+    import baselines
+    from studies.lab_conditions import ENV_ID, TESTS
+    from svdp_gym.protocol.rollout import rollout
+    from svdp_gym.task.conditions import LAB, lab_env_kwargs
+
+    class Recorder(gym.Wrapper):
+        def __init__(self, env: gym.Env) -> None:
+            super().__init__(env)
+            self.states: list[np.ndarray] = []
+
+        def step(self, action):
+            out = self.env.step(action)
+            self.states.append(self.env.unwrapped.plant.state.copy())
+            return out
+
+    for name, change in FREE_AIR_VARIANTS.items():
+        for test in (t for t in TESTS if t.kind == "quintic"):
+            env = Recorder(gym.make(ENV_ID[test.direction], trajectory=test.trajectory(),
+                                    **{**lab_env_kwargs(), "params": dataclasses.replace(LAB.params(), **change)}))
+            result = rollout(baselines.make("conservative", test.direction), env, 0)
+            start, stop = env.unwrapped.trajectory.evaluation_window
+            window = np.array(env.states)[start - 1:stop - 1]
+            mean = 100.0 * window[:, [pl.X_EP, pl.X_ER]].mean(axis=0)
+            first = 100.0 * window[0, [pl.X_EP, pl.X_ER]]
+            print(f"{name:<29} {test.label:<26} v {result.metrics['rms_velocity_error_mm_s']:5.1f} mm/s, free air "
+                  f"piston / rod {mean[0]:.2f} / {mean[1]:.2f} % (window start {first[0]:.2f} / {first[1]:.2f}), "
+                  f"mean p_r {window[:, pl.X_PR].mean() / 1e5:.1f} bar")
+            env.close()
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m studies.fluid_checks", description=__doc__.split("\n\n")[0])
     parser.add_argument("--repeats", type=int, default=5, help="timing repeats (best of)")
     parser.add_argument("--seeds", type=int, nargs="*", default=list(switching_accuracy.SWEEP_SEEDS))
     parser.add_argument("--reference", choices=("tight", "radau"), default="tight")
+    parser.add_argument("--free-air", action="store_true", help="only the free air over the lab quintics")
     args = parser.parse_args(argv)
     began = time.time()
+    if args.free_air:
+        free_air_in_windows()
+        return 0
     step_test_pressures()
     speed(args.repeats)
     ledger(tuple(args.seeds))
