@@ -81,7 +81,9 @@ def test_a_batched_run_in_a_fresh_process_gives_the_pool_runners_figures():
 @pytest.mark.slow
 def test_ctrl_c_stops_the_pool_and_its_workers():
     code = textwrap.dedent("""
-        import os, sys
+        import os, signal, sys
+        # a terminal's Python: a shell runs background jobs with SIGINT ignored, and children inherit it
+        signal.signal(signal.SIGINT, signal.default_int_handler)
         from svdp_app.cli import main
         sys.exit(main(["--benchmark", "conservative", "high_performance", "--suite", "validation",
                        "--workers", "2", "--out", sys.argv[1], "--no-progress-bar"]))
