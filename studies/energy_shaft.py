@@ -31,7 +31,7 @@ import numpy as np
 from svdp_gym.constants import BAR_TO_PA, CONTROL_PERIOD_S, RPM_TO_RAD_S
 from svdp_gym.plant import model as svdp_model
 from svdp_gym.plant.valve_cylinder import ValveCylinderPlant
-from svdp_gym.plant.valve_cylinder.efficiency import AXIAL_PISTON_PUMP, PumpLosses, shaft_power_w
+from svdp_gym.plant.valve_cylinder.efficiency import AXIAL_PISTON_PUMP, PumpLosses, check_real_fields, shaft_power_w
 from svdp_gym.protocol.rollout import rollout
 
 LOSS_TERMS = ("volumetric", "friction", "drag")
@@ -50,15 +50,8 @@ class GearPumpLosses:
     """The speed p_drag is given at (the valve-cylinder pump's constant speed: one drag law for both)."""
 
     def __post_init__(self) -> None:
-        ranges = {"friction_coefficient": (0.0, 1.0), "drag_pressure_pa": (0.0, 1e7),
-                  "drag_reference_speed_rad_s": (1.0, 1e4)}
-        for field in dataclasses.fields(self):
-            value = getattr(self, field.name)
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-                raise TypeError(f"{field.name} must be a real number, got {type(value).__name__}")
-            low, high = ranges[field.name]
-            if not low <= float(value) <= high:
-                raise ValueError(f"{field.name} must be in [{low:g}, {high:g}], got {value!r}")
+        check_real_fields(self, {"friction_coefficient": (0.0, 1.0), "drag_pressure_pa": (0.0, 1e7),
+                                 "drag_reference_speed_rad_s": (1.0, 1e4)})
 
 
 GEAR_PUMPS = GearPumpLosses()

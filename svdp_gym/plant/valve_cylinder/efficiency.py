@@ -21,6 +21,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import Any, Mapping
 
 import numpy as np
 
@@ -28,7 +29,21 @@ from svdp_gym.constants import BAR_TO_PA
 from svdp_gym.plant.valve_cylinder.model import Y_EPS, Y_PS
 from svdp_gym.plant.valve_cylinder.parameters import ValveCylinderParameters
 
-__all__ = ["AXIAL_PISTON_PUMP", "PumpLosses", "shaft_power_w"]
+__all__ = ["AXIAL_PISTON_PUMP", "PumpLosses", "check_real_fields", "shaft_power_w"]
+
+
+def check_real_fields(config: Any, ranges: Mapping[str, tuple[float, float]]) -> None:
+    """Every field of the frozen dataclass ``config`` as a float inside its ``ranges`` entry (in place).
+
+    Raises TypeError / ValueError naming the field and its accepted range."""
+    for field in dataclasses.fields(config):
+        value = getattr(config, field.name)
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+            raise TypeError(f"{field.name} must be a real number, got {type(value).__name__}")
+        low, high = ranges[field.name]
+        if not low <= float(value) <= high:  # False for NaN
+            raise ValueError(f"{field.name} must be in [{low:g}, {high:g}], got {value!r}")
+        object.__setattr__(config, field.name, float(value))
 
 
 @dataclass(frozen=True)
@@ -45,16 +60,8 @@ class PumpLosses:
     """p_drag: the no-load drag torque at the pump's constant speed, as D_max p_drag / 2 pi."""
 
     def __post_init__(self) -> None:
-        ranges = {"slip_at_rated": (0.0, 0.5), "rated_pressure_pa": (1e5, 1e8), "friction_coefficient": (0.0, 1.0),
-                  "drag_pressure_pa": (0.0, 1e7)}
-        for field in dataclasses.fields(self):
-            value = getattr(self, field.name)
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-                raise TypeError(f"{field.name} must be a real number, got {type(value).__name__}")
-            low, high = ranges[field.name]
-            if not low <= float(value) <= high:
-                raise ValueError(f"{field.name} must be in [{low:g}, {high:g}], got {value!r}")
-            object.__setattr__(self, field.name, float(value))
+        check_real_fields(self, {"slip_at_rated": (0.0, 0.5), "rated_pressure_pa": (1e5, 1e8),
+                                 "friction_coefficient": (0.0, 1.0), "drag_pressure_pa": (0.0, 1e7)})
 
     def slip_coefficient_m3_s_pa(self, supply: ValveCylinderParameters) -> float:
         """C_s in m^3/(s Pa) for ``supply``'s pump."""
