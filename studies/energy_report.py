@@ -134,7 +134,7 @@ def write(rows: list[dict[str, Any]], skipped: dict[str, str], out: Path, reduce
     lines += [_TABLE_HEAD, "|" + "---|" * 17, *(_line(r) for r in rows), "",
               "Ratios of shaft energy in (the servo's or the electric motor's positive shaft power, integrated) and "
               "of hydraulic energy; in parentheses where the SvDP policy tracks worse than the valve-cylinder "
-              f"(rms velocity error, episodes ended early). Largest loss: the term of VC-LS minus SvDP that is "
+              "(rms velocity error, episodes ended early). Largest loss: the term of VC-LS minus SvDP that is "
               "largest (load, valve, relief, check valves, leakage, pump volumetric, pump mechanical, other).", "",
               *_summary_lines(summ), "", "By case (SvDP / VC-LS shaft energy in):", "", *_by_case_lines(rows), "",
               f"Bertelsen and Madsen (2013): {100 * BERTELSEN_MADSEN_RATIOS[0]:.1f} % and "

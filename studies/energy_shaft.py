@@ -21,7 +21,6 @@ ledger's (``hydraulic_sampled_j``) as the check of the quadrature.
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any
