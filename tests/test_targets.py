@@ -30,7 +30,16 @@ def _report(figures, extra=True):
                 episode.update(values)
                 episode["rms_velocity_error_mm_s"] = values["rms_velocity_error_mm_s"] * (1.0 + 0.01 * k)
                 results[(p, c, seed)] = episode
-    return bm.build_report(suite, [(n, n) for n in figures], results, n_resamples=200)
+    report = bm.build_report(suite, [(n, n) for n in figures], results, n_resamples=200)
+    return report if extra else _without(report, "relief_throttled_energy_j")  # a suite that did not record it
+
+
+def _without(tree, key):
+    if isinstance(tree, dict):
+        return {k: _without(v, key) for k, v in tree.items() if k != key}
+    if isinstance(tree, list):
+        return [_without(v, key) for v in tree]
+    return tree
 
 
 def _uniform(v, above=0.0, valve=0.0):

@@ -75,6 +75,7 @@ METRICS: dict[str, str] = {
     "time_above_limit_s": "time above 25 bar [s]",
     "max_limit_excess_bar": "max excess over 25 bar [bar]",
     "valve_throttled_energy_j": "valve-throttled energy [J]",
+    "relief_throttled_energy_j": "relief-throttled energy [J]",
     "hydraulic_energy_j": "pump hydraulic energy [J]",
     "terminated": "terminated (fraction of episodes)",
 }
