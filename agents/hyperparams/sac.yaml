@@ -53,9 +53,32 @@ svdp_gym/SvDP-Positive-v0: *common
 # seeds 0 / 1) and 2.07 / 0.90 / 2.30 (full, seeds 0-2): most of these runs drop below the
 # conservative set only between 20k and 45k steps; at 60k the best-model ratios were
 # 0.340 / 0.980 / 0.350 and 0.469 / 0.757 / 2.19.
+# Negative: a pressure penalty of 0.25 per bar above 25 bar (env default 0.05). At 0.05 two seeds
+# in three went above 25 bar for 0.8-2.7 s on the validation sample once they tracked well, so
+# the checkpoint rule (within the better baseline's time above 25 bar) kept their 15k-step
+# models (5.57, 6.01 of the conservative error); at 0.25 the three seeds' best checkpoints
+# within the limit are 0.356 / 0.533 / 0.809 (seed 0 at 0.05: 0.315). docs/agents.md, "Pressure weight".
 svdp_gym/SvDP-Negative-v0:
   <<: *common
   n_timesteps: 60000
+  env_kwargs:
+    trajectory: random
+    randomize: true
+    sensor_noise: true
+    action_repeat: 10
+    reward:
+      velocity_error_scale_m_s: 0.03
+      pressure_weight_per_bar: 0.25
+# Full: the same pressure weight; validation-sample best checkpoints, seeds 0 / 1: 5.088 / 3.690
+# at 0.05, 3.338 / 0.815 at 0.25 (docs/agents.md, "Pressure weight").
 svdp_gym/SvDP-Full-v0:
   <<: *common
   n_timesteps: 60000
+  env_kwargs:
+    trajectory: random
+    randomize: true
+    sensor_noise: true
+    action_repeat: 10
+    reward:
+      velocity_error_scale_m_s: 0.03
+      pressure_weight_per_bar: 0.25
