@@ -179,11 +179,30 @@ def _train(args: argparse.Namespace) -> int:
     config = _run_config(args, args.seed)
     from agents.training import run_job
 
-    run_job(config, Path(args.out) if args.out else None, episodes=args.episodes, eval_seed=args.eval_seed,
-            compare_after=not args.no_compare, progress_bar=not args.no_progress_bar, threads=args.threads,
-            tensorboard=args.tensorboard, test_seeds=args.suite_episodes, test_cases=args.suite_cases,
-            workers=args.workers, verbose=args.verbose)
+    out = run_job(config, Path(args.out) if args.out else None, episodes=args.episodes, eval_seed=args.eval_seed,
+                  compare_after=not args.no_compare, progress_bar=not args.no_progress_bar, threads=args.threads,
+                  tensorboard=args.tensorboard, test_seeds=args.suite_episodes, test_cases=args.suite_cases,
+                  workers=args.workers, verbose=args.verbose)
+    if not args.no_compare:
+        print(_distance_to_target_1(out / "benchmark.json"), flush=True)
     return 0
+
+
+def _distance_to_target_1(report_path: Path) -> str:
+    """How far the job's agent is from issue 19's target 1 (below the better thesis set in every case)."""
+    import json
+
+    from .targets import check
+
+    try:
+        [result] = check(json.loads(report_path.read_text()), "agent")
+    except ValueError as exc:  # a subset without a case both thesis sets ran
+        return f"target 1: not judged ({exc})"
+    target = result["targets"]["1_velocity_below_better_set"]
+    aggregate = target["vs_better"]["all"]
+    return (f"target 1 (rms velocity error below the better thesis set in every case): {target['cases_ok']} of "
+            f"{target['cases']} cases; agent / better set {aggregate['mean']:.2f} [{aggregate['ci95'][0]:.2f}, "
+            f"{aggregate['ci95'][1]:.2f}] over the cases (stretch goal 0.5; python -m svdp_app.targets {report_path})")
 
 
 def _train_on_ray(args: argparse.Namespace) -> int:

@@ -413,6 +413,7 @@ def test_short_training_run_writes_everything_and_reports(tmp_path):
     assert report["suite"] == "test" and list(report["cases"]) == ["positive/thesis_quintic/nominal"]
     assert set(report["policies"]) == {"conservative", "high_performance", "agent"}
     assert report["verdict"]["line"] in proc.stdout and "agent vs conservative" in report["verdict"]["line"]
+    assert "target 1 (rms velocity error below the better thesis set in every case):" in proc.stdout  # issue 19
     # --evaluate needs the path only and reproduces the run's own final evaluation
     proc = _run("--evaluate", str(out / "model.zip"), "--out", str(tmp_path / "ev"))
     assert proc.returncode == 0, proc.stderr[-3000:]
