@@ -45,12 +45,17 @@ def interp_uniform_2d(values, start_a, step_a, start_b, step_b, a, b):
 
 
 @njit(cache=True)
+def _air_ratio(p, air_content_atm, adiabatic_constant, p_atm):
+    """eq. (2.19)'s air ratio at the (floored) gauge pressure ``p``, and its factor (p_atm / p)^(-1/kappa)."""
+    k = (p_atm / p) ** (-1.0 / adiabatic_constant)
+    return 1.0 / ((1.0 - air_content_atm) / air_content_atm * k + 1.0), k  # eq. (2.19)
+
+
+@njit(cache=True)
 def bulk_modulus(pressure, oil_bulk_modulus, air_content_atm, adiabatic_constant, p_atm, pressure_floor):
     """Effective bulk modulus of oil with entrained air, evaluated at the gauge pressure."""
     p = max(pressure, pressure_floor)
-    air_fraction = 1.0 / (  # eq. (2.19)
-        (1.0 - air_content_atm) / air_content_atm * (p_atm / p) ** (-1.0 / adiabatic_constant) + 1.0
-    )
+    air_fraction = _air_ratio(p, air_content_atm, adiabatic_constant, p_atm)[0]
     air_bulk_modulus = adiabatic_constant * p  # eq. (2.18)
     return 1.0 / (  # eq. (2.17)
         1.0 / oil_bulk_modulus + air_fraction * (1.0 / air_bulk_modulus - 1.0 / oil_bulk_modulus)
@@ -151,9 +156,7 @@ def end_stop_force(position, velocity, stroke, stiffness, damping):
 def free_air_ratio(pressure, air_content_atm, adiabatic_constant, p_atm, pressure_floor):
     """(epsilon_A, d epsilon_A / d epsilon_A0): eq. (2.19)'s air ratio at ``pressure`` and its
     slope in the air content, the volume fraction that air coming out of solution takes."""
-    p = max(pressure, pressure_floor)
-    k = (p_atm / p) ** (-1.0 / adiabatic_constant)
-    ratio = 1.0 / ((1.0 - air_content_atm) / air_content_atm * k + 1.0)  # eq. (2.19)
+    ratio, k = _air_ratio(max(pressure, pressure_floor), air_content_atm, adiabatic_constant, p_atm)
     return ratio, ratio * ratio * k / (air_content_atm * air_content_atm)
 
 

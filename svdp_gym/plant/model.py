@@ -190,17 +190,23 @@ def algebraic_into(x, u, pv, tabs, alg):
 
 
 @njit(cache=True)
+def _net_inflows(velocity, pv, alg):
+    """The flows into V_p, V_r, V_pP and V_rP (the pressure builds of eq. 2.5-2.8 without the
+    released air's volume): the balance both the derivative and the air-release option read."""
+    return (alg[A_QPP] + alg[A_QP2] - alg[A_QPV] - alg[A_QP1] - alg[A_QPL] - pv[P_AP] * velocity,  # eq. (2.5)
+            -alg[A_QRP] + alg[A_QR2] - alg[A_QRV] - alg[A_QR1] - alg[A_QRL] + pv[P_AR] * velocity,  # eq. (2.6)
+            alg[A_QP3] - alg[A_QPP] - alg[A_QP4] - alg[A_QP2],  # eq. (2.7)
+            alg[A_QR3] + alg[A_QRP] - alg[A_QR4] - alg[A_QR2])  # eq. (2.8)
+
+
+@njit(cache=True)
 def _air_release_into(x, pv, alg):
     """The air-release option: beta of eq. (2.17)-(2.19) on each volume's free-air state, the
     exchange rate toward the equilibrium free air, the volume the released air takes, and the
     cavitation floor on beta while a volume is emptied near the vapour pressure."""
     volume_p, volume_r = chamber_volumes(x[X_POS], pv)
     volumes = (volume_p, volume_r, pv[P_VPP], pv[P_VPR])
-    velocity = x[X_VEL]
-    inflows = (alg[A_QPP] + alg[A_QP2] - alg[A_QPV] - alg[A_QP1] - alg[A_QPL] - pv[P_AP] * velocity,
-               -alg[A_QRP] + alg[A_QR2] - alg[A_QRV] - alg[A_QR1] - alg[A_QRL] + pv[P_AR] * velocity,
-               alg[A_QP3] - alg[A_QPP] - alg[A_QP4] - alg[A_QP2],
-               alg[A_QR3] + alg[A_QRP] - alg[A_QR4] - alg[A_QR2])
+    inflows = _net_inflows(x[X_VEL], pv, alg)
     for k in range(4):
         p = x[X_PP + k]
         air = max(x[X_EP + k], 1e-6)
@@ -225,14 +231,11 @@ def derivative_into(x, u, pv, alg, dx):
     dx[X_VEL] = (pv[P_AP] * x[X_PP] - pv[P_AR] * x[X_PR] - alg[A_FF] - alg[A_FG] + alg[A_FS]
                  - pv[P_MDT] * 0.5 * alg[A_DMEQ] * velocity * velocity) / alg[A_MEQ]
     volume_p, volume_r = chamber_volumes(x[X_POS], pv)
-    dx[X_PP] = alg[A_BP] / volume_p * (  # eq. (2.5)
-        alg[A_QPP] + alg[A_QP2] - alg[A_QPV] - alg[A_QP1] - alg[A_QPL] - pv[P_AP] * velocity + alg[A_VP])
-    dx[X_PR] = alg[A_BR] / volume_r * (  # eq. (2.6)
-        -alg[A_QRP] + alg[A_QR2] - alg[A_QRV] - alg[A_QR1] - alg[A_QRL] + pv[P_AR] * velocity + alg[A_VR])
-    dx[X_PPP] = alg[A_BPP] / pv[P_VPP] * (  # eq. (2.7)
-        alg[A_QP3] - alg[A_QPP] - alg[A_QP4] - alg[A_QP2] + alg[A_VPP])
-    dx[X_PRP] = alg[A_BRP] / pv[P_VPR] * (  # eq. (2.8)
-        alg[A_QR3] + alg[A_QRP] - alg[A_QR4] - alg[A_QR2] + alg[A_VRP])
+    inflow_p, inflow_r, inflow_pp, inflow_rp = _net_inflows(velocity, pv, alg)  # eq. (2.5)-(2.8): dp/dt = beta / V Q
+    dx[X_PP] = alg[A_BP] / volume_p * (inflow_p + alg[A_VP])
+    dx[X_PR] = alg[A_BR] / volume_r * (inflow_r + alg[A_VR])
+    dx[X_PPP] = alg[A_BPP] / pv[P_VPP] * (inflow_pp + alg[A_VPP])
+    dx[X_PRP] = alg[A_BRP] / pv[P_VPR] * (inflow_rp + alg[A_VRP])
     for k in range(4):  # the air-release option's free air (0 when it is off)
         dx[X_EP + k] = alg[A_RP + k]
     wn = pv[P_WN]
