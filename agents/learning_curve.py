@@ -13,11 +13,13 @@ FILE_NAME = "learning_curve.png"
 
 
 def read_curve(evaluations_csv: str | Path) -> dict[str, list[float]]:
-    """The columns the curve needs: ``timesteps``, ``wall_s``, ``ratio`` and ``best`` (0 / 1)."""
+    """The columns the curves need (this plot, tools/learning_curves.py's tables): ``timesteps``,
+    ``wall_s``, ``ratio``, ``time_above_limit_s`` and ``best`` (0 / 1)."""
     with open(evaluations_csv, newline="") as f:
         rows = list(csv.DictReader(f))
     return {"timesteps": [int(r["timesteps"]) for r in rows], "wall_s": [float(r["wall_s"]) for r in rows],
-            "ratio": [float(r["rms_velocity_error_ratio"]) for r in rows], "best": [int(r["best"]) for r in rows]}
+            "ratio": [float(r["rms_velocity_error_ratio"]) for r in rows],
+            "time_above_limit_s": [float(r["time_above_limit_s"]) for r in rows], "best": [int(r["best"]) for r in rows]}
 
 
 def plot_learning_curve(evaluations_csv: str | Path, png: str | Path | None = None, title: str = "") -> Path:

@@ -17,7 +17,6 @@ at other steps are matched on the step count; a seed without that step shows "-"
 from __future__ import annotations
 
 import argparse
-import csv
 import glob
 import math
 import statistics
@@ -25,15 +24,14 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
-RATIO = "rms_velocity_error_ratio"
-ABOVE = "time_above_limit_s"
+from agents.learning_curve import read_curve
 
 
-def read_curve(path: str | Path) -> dict[int, tuple[float, float, bool]]:
+def by_step(path: str | Path) -> dict[int, tuple[float, float, bool]]:
     """step -> (wall s, sample ratio, whether the sample went above 25 bar) of one ``evaluations.csv``."""
-    with open(path, newline="") as f:
-        return {int(float(r["timesteps"])): (float(r["wall_s"]), float(r[RATIO]), float(r[ABOVE]) > 0.0)
-                for r in csv.DictReader(f)}
+    curve = read_curve(path)
+    return {step: (wall, ratio, above > 0.0) for step, wall, ratio, above in
+            zip(curve["timesteps"], curve["wall_s"], curve["ratio"], curve["time_above_limit_s"])}
 
 
 def pick_steps(steps: Sequence[int], points: int) -> list[int]:
@@ -55,7 +53,7 @@ def _name(path: Path) -> str:
 
 def table(label: str, paths: Sequence[str], points: int) -> str:
     """The Markdown rows of one label's runs."""
-    curves = {_name(Path(p)): read_curve(p) for p in sorted(paths)}
+    curves = {_name(Path(p)): by_step(p) for p in sorted(paths)}
     if not curves:
         raise ValueError(f"{label}: no evaluations.csv matched")
     steps = pick_steps([s for c in curves.values() for s in c], points)
