@@ -14,15 +14,20 @@ smaller maximum excess (target 2):
 3. in every case throttled energy (valve and relief) at most ``hp``'s plus :data:`ENERGY_MARGIN_J`;
 4. every training seed (``report["training_seeds"]``, what :mod:`svdp_app.ship` writes) beats
    conservative in every case;
-5. at rest: rms position error over the dwells at most conservative's, and no termination
-   (end stop) in a case where conservative has none;
+5. at rest: in every case with a dwell the agent's mean ``rms_dwell_position_error_mm`` (over
+   the periods whose reference velocity and acceleration are exactly 0,
+   :func:`svdp_gym.task.reward.at_rest`) at most conservative's, and no termination (end stop)
+   in any case where conservative has none;
 6. the main job (``python train.py`` on its defaults) beats conservative in every case and ran,
    training plus its test suite, in under :data:`JOB_WALL_S` s (its run folder's files).
 
-A target whose figures the report lacks is "not judged" (``met`` None), with a note: the suite
-reports neither the relief valve's energy nor a dwell-only position error today, so targets 3
-and 5 are judged on what it has. Aggregates are geometric means of the ratio of mean rms
-velocity errors, with the stratified bootstrap of :func:`svdp_gym.protocol.ratio_geomean`
+A case has a dwell where conservative's episodes spent time at rest in the window (or measured
+an error there), so that a case whose conservative episodes ended before the dwell does not
+hold the agent to 0 mm. A target whose figures the report lacks is "not judged" (``met``
+None), with a note: reports written before the suites recorded the relief valve's energy or
+the dwell figures, and directions without a dwell, judge targets 3 and 5 on what they have
+(target 5 then on its terminations only). Aggregates are geometric means of the ratio of mean
+rms velocity errors, with the stratified bootstrap of :func:`svdp_gym.protocol.ratio_geomean`
 (pairs by seed); the interval over training seeds is the bootstrap of the seeds' aggregates.
 Only reads the report: which suite it comes from is the caller's business.
 """
@@ -48,9 +53,11 @@ JOB_WALL_S = 600.0
 """Target 6: the main job's wall time (training and its test suite) below this [s]."""
 VELOCITY = "rms_velocity_error_mm_s"
 THROTTLED = ("valve_throttled_energy_j", "relief_throttled_energy_j")
-"""Target 3's energies; the suite reports the first only today."""
+"""Target 3's energies; reports from before the suites recorded the relief valve's hold the first only."""
 DWELL_POSITION = "rms_dwell_position_error_mm"
-"""Target 5's figure, once the suite reports it."""
+"""Target 5's figure."""
+DWELL_DURATION = "dwell_duration_s"
+"""Target 5's cases: those where conservative's episodes spend time at rest in the window."""
 LIMIT_TOL_S, LIMIT_TOL_BAR = 1e-9, 1e-6
 """Rounding allowed on target 2 (as the checkpoint selection's)."""
 BASELINES = ("conservative", "high_performance", "blended")
@@ -155,6 +162,8 @@ def check_direction(report: Mapping, agent: str, direction: str, job: Mapping | 
         better_l = min((cons, hp), key=lambda p: limit[p])
         energy = {p: sum(_mean(report, p, c, k) for k in energies) for p in (agent, hp)}
         rest = {p: _mean(report, p, c, DWELL_POSITION if dwell else "rms_position_error_mm") for p in (agent, cons)}
+        has_dwell = dwell and any(e.get(DWELL_DURATION, 0.0) > 0.0 or e[DWELL_POSITION] > 0.0
+                                  for e in _episodes(report, cons, c))
         rows.append({
             "case": c, "condition": report["cases"][c]["condition"], "thesis": report["cases"][c].get("thesis", False),
             "rms_velocity_error_mm_s": {"agent": v[agent], "conservative": v[cons], "hp": v[hp]},
@@ -169,13 +178,17 @@ def check_direction(report: Mapping, agent: str, direction: str, job: Mapping | 
             "throttled_energy_j": {"agent": energy[agent], "hp": energy[hp]},
             "energy_ok": energy[agent] <= energy[hp] + ENERGY_MARGIN_J,
             "rest_position_error_mm": {"agent": rest[agent], "conservative": rest[cons]},
-            "rest_ok": rest[agent] <= rest[cons],
+            "has_dwell": has_dwell, "rest_ok": rest[agent] <= rest[cons] or (dwell and not has_dwell),
             "terminated": {"agent": _terminated(report, agent, c), "conservative": _terminated(report, cons, c)},
         })
     agg = {key: _geomean(report, agent, better_v, sub) for key, sub in
            (("all", cases), ("held_out", [r["case"] for r in rows if not r["thesis"]]),
             ("thesis", [r["case"] for r in rows if r["thesis"]]))}
     new_terminations = [r["case"] for r in rows if r["terminated"]["agent"] and not r["terminated"]["conservative"]]
+    dwells = sum(r["has_dwell"] for r in rows)
+    rest_note = (f"no case has a dwell (conservative's {DWELL_DURATION} and {DWELL_POSITION} are 0)" if dwell else
+                 f"the report lacks {DWELL_POSITION}: whole-window rms position error shown instead")
+    rest_note += "; only the terminations are judged"
     worst = max(rows, key=lambda r: r["ratio_to_better"])
     targets = {
         "1_velocity_below_better_set": {
@@ -193,11 +206,11 @@ def check_direction(report: Mapping, agent: str, direction: str, job: Mapping | 
                         f"{', '.join(k for k in THROTTLED if k not in energies)}"})},
         "4_every_seed_beats_conservative": _seed_target(report, agent, cases),
         "5_holds_at_rest": {
-            "met": (all(r["rest_ok"] for r in rows) and not new_terminations) if dwell
+            "met": (all(r["rest_ok"] for r in rows) and not new_terminations) if dwells
             else (False if new_terminations else None),
-            "cases_ok": sum(r["rest_ok"] for r in rows), "cases": len(rows), "new_terminations": new_terminations,
-            **({} if dwell else {"note": f"the report lacks {DWELL_POSITION}: whole-window rms position error "
-                                         f"shown instead; only the terminations are judged"})},
+            "cases_ok": sum(r["rest_ok"] for r in rows), "cases": len(rows), "cases_with_dwell": dwells,
+            "new_terminations": new_terminations, "figure": DWELL_POSITION if dwell else "rms_position_error_mm",
+            **({} if dwells else {"note": rest_note})},
         "6_main_job": _job_target(report, rows, job),
     }
     return {"direction": direction, "agent": agent, "hp": hp, "targets": targets, "cases": rows}
@@ -260,6 +273,7 @@ def markdown(result: Mapping) -> str:
     t, hp = result["targets"], result["hp"]
     one, two, three, four, five, six = (t[k] for k in sorted(t))
     agg = one["vs_better"]
+    rest = " at rest" if five["figure"] == DWELL_POSITION else ""
     lines = [
         f"{result['direction']}: {result['agent']} against conservative and {hp} (better set: per case, the lower "
         f"rms velocity error / the less time above 25 bar)", "",
@@ -281,7 +295,7 @@ def markdown(result: Mapping) -> str:
         + (six["note"] if six["met"] is None else f"{six['cases_beaten']} of {six['cases']}; {six['wall_s']:.0f} s")
         + " |", "",
         f"| case | rms v err agent [mm/s] | conservative | {hp} | agent / better | s above 25 bar agent / set "
-        f"| max excess [bar] agent / set | throttled J agent / {hp} | rms x err [mm] agent / conservative |",
+        f"| max excess [bar] agent / set | throttled J agent / {hp} | rms x err{rest} [mm] agent / conservative |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in result["cases"]:

@@ -175,7 +175,8 @@ class SvdpEnv(gym.Env):
         self._k = 0
         self._previous_action = (0.0, 0.0)
         self._measured = (0.0, 0.0)
-        self._score = EpisodeScore(self.reward_config, self._ref_position, self._ref_velocity, self._window)
+        self._score = EpisodeScore(self.reward_config, self._ref_position, self._ref_velocity, self._ref_acceleration,
+                                   self._window)
         self._clip_count = 0
         self._history: list[tuple[float, ...]] = []
         self._renderer = None  # made on the first frame, kept: it draws only the new rows
@@ -220,7 +221,8 @@ class SvdpEnv(gym.Env):
         self._k = 0
         self._previous_action = (0.0, 0.0)
         self._clip_count = 0
-        self._score = EpisodeScore(self.reward_config, self._ref_position, self._ref_velocity, self._window)
+        self._score = EpisodeScore(self.reward_config, self._ref_position, self._ref_velocity, self._ref_acceleration,
+                                   self._window)
         self._history = []
         self._done = False
         s = self.plant.state.tolist()

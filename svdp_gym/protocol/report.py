@@ -157,6 +157,7 @@ def format_stat(stat: Mapping | None, digits: int = 2) -> str:
 
 
 _COLUMNS = (("rms_velocity_error_mm_s", "rms v err [mm/s]", 2), ("rms_position_error_mm", "rms x err [mm]", 2),
+            ("rms_dwell_position_error_mm", "at rest x err [mm]", 2),
             ("time_above_limit_s", "t > 25 bar [s]", 3), ("max_limit_excess_bar", "max excess [bar]", 2),
             ("valve_throttled_energy_j", "valve E [J]", 0), ("hydraulic_energy_j", "pump E [J]", 0))
 
@@ -219,7 +220,7 @@ def markdown(report: Mapping) -> str:
             m = data["metrics"]
             row = {"case": case, "term": "n/a" if m is None else ("yes" if data["any_terminated"] else "no")}
             for key, _, digits in _COLUMNS:
-                row[key] = "n/a" if m is None else format_stat(m[key], digits)
+                row[key] = "n/a" if m is None else format_stat(m.get(key), digits)  # older reports lack some
             rows.append(row)
         lines.append(format_table(rows, [("case", "case")] + [(k, h) for k, h, _ in _COLUMNS] + [("term", "terminated")]))
     return "\n".join(lines) + "\n"

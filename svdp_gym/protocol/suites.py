@@ -72,6 +72,8 @@ REFERENCE_POLICY = "conservative"
 METRICS: dict[str, str] = {
     "rms_velocity_error_mm_s": "rms velocity error [mm/s]",
     "rms_position_error_mm": "rms position error [mm]",
+    "rms_dwell_position_error_mm": "rms position error at rest [mm]",
+    "dwell_duration_s": "time at rest in the window [s]",
     "time_above_limit_s": "time above 25 bar [s]",
     "max_limit_excess_bar": "max excess over 25 bar [bar]",
     "valve_throttled_energy_j": "valve-throttled energy [J]",

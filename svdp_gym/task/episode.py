@@ -16,7 +16,7 @@ import numpy as np
 
 from svdp_gym.constants import CONTROL_PERIOD_S
 from svdp_gym.plant import ENERGY_NAMES, X_POS, X_PP, X_PR, X_VEL
-from svdp_gym.task.reward import EpisodeMetrics, RewardConfig, step_reward, termination_penalty
+from svdp_gym.task.reward import EpisodeMetrics, RewardConfig, at_rest, step_reward, termination_penalty
 
 REWARD_TERM_KEYS = ("reward_tracking", "reward_position", "reward_energy", "reward_action_rate", "reward_pressure")
 """Info keys of the weighted reward terms, in :func:`step_reward`'s order; they add up to the reward."""
@@ -38,21 +38,24 @@ class EpisodeScore:
     every control period the plant advanced, then :meth:`end_step` (and :meth:`terminate` if
     the episode ended early, for the reward to add); :meth:`summary` gives ``info["episode_metrics"]``.
 
-    reference_position_m, reference_velocity_m_s: the references indexed by period k (k = 0 at
-    reset). window: the evaluation window [start, stop) of the metrics.
+    reference_position_m, reference_velocity_m_s, reference_acceleration_m_s2: the references
+    indexed by period k (k = 0 at reset); the acceleration only tells the dwells apart
+    (:func:`svdp_gym.task.reward.at_rest`). window: the evaluation window [start, stop) of the metrics.
     """
 
-    __slots__ = ("config", "metrics", "_ref_position", "_ref_velocity", "_window_start", "_window_stop",
-                 "_dt", "_energy", "_loss_energy_j", "_action_rate", "_sums", "_cost_max", "_power_sum")
+    __slots__ = ("config", "metrics", "_ref_position", "_ref_velocity", "_ref_acceleration", "_window_start",
+                 "_window_stop", "_dt", "_energy", "_loss_energy_j", "_action_rate", "_sums", "_cost_max",
+                 "_power_sum")
 
     def __init__(self, config: RewardConfig, reference_position_m: Sequence[float],
-                 reference_velocity_m_s: Sequence[float], window: tuple[int, int],
-                 dt_s: float = CONTROL_PERIOD_S) -> None:
+                 reference_velocity_m_s: Sequence[float], reference_acceleration_m_s2: Sequence[float],
+                 window: tuple[int, int], dt_s: float = CONTROL_PERIOD_S) -> None:
         self.config = config
         self.metrics = EpisodeMetrics(dt_s)
         self._dt = dt_s
         self._ref_position = reference_position_m
         self._ref_velocity = reference_velocity_m_s
+        self._ref_acceleration = reference_acceleration_m_s2
         self._window_start, self._window_stop = window
         self._loss_energy_j = 0.0
         self.begin_step(0.0, np.zeros(len(ENERGY_NAMES)))
@@ -89,7 +92,8 @@ class EpisodeScore:
             metrics = self.metrics
             if k == self._window_start:
                 metrics.energy_start = tuple(energy.tolist())
-            metrics.add(velocity_error, position_error, p_piston, cost)
+            metrics.add(velocity_error, position_error, p_piston, cost,
+                        at_rest(self._ref_velocity[k], self._ref_acceleration[k]))
             if k == self._window_stop - 1:
                 metrics.energy_end = tuple(energy.tolist())
 

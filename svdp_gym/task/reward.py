@@ -102,6 +102,15 @@ def termination_penalty(remaining_periods: int) -> float:
     return -float(max(remaining_periods, 0))
 
 
+def at_rest(reference_velocity_m_s: float, reference_acceleration_m_s2: float) -> bool:
+    """Whether a period counts as a dwell: the reference's velocity and acceleration both exactly 0.
+
+    Exact, because every built reference holds both at 0.0 while at rest (the rests before and
+    the dwells between and after strokes, the sinusoid's ends) and never both while it moves;
+    a user reference counts where its own samples are exactly at rest."""
+    return reference_velocity_m_s == 0.0 and reference_acceleration_m_s2 == 0.0
+
+
 class EpisodeMetrics:
     """Running metrics over the trajectory's evaluation window (SI inside, mm and bar out).
 
@@ -111,10 +120,15 @@ class EpisodeMetrics:
     ledger: losses > 0, stored and piston energies > 0 while they grow, and
     ``hydraulic_energy_j`` = valve + relief + spring check + check + suction + leakage + tank
     return + compression + piston work, ``piston_work_j`` = friction + end stop + potential +
-    kinetic, each up to the integrator's error."""
+    kinetic, each up to the integrator's error.
 
-    __slots__ = ("samples", "velocity_sq", "velocity_max", "position_sq", "position_max",
-                 "pressure_sq", "limit_samples", "limit_max_bar", "energy_start", "energy_end", "dt")
+    ``rms_dwell_position_error_mm`` and ``dwell_duration_s`` cover the window's periods at rest
+    (:func:`at_rest`), where holding position and correcting offsets is the whole task; a window
+    without a dwell reports 0.0 for both."""
+
+    __slots__ = ("samples", "velocity_sq", "velocity_max", "position_sq", "position_max", "rest_samples",
+                 "rest_position_sq", "pressure_sq", "limit_samples", "limit_max_bar", "energy_start", "energy_end",
+                 "dt")
 
     def __init__(self, dt_s: float) -> None:
         self.dt = dt_s
@@ -123,18 +137,26 @@ class EpisodeMetrics:
         self.velocity_max = 0.0
         self.position_sq = 0.0
         self.position_max = 0.0
+        self.rest_samples = 0
+        self.rest_position_sq = 0.0
         self.pressure_sq = 0.0
         self.limit_samples = 0
         self.limit_max_bar = 0.0
         self.energy_start = None
         self.energy_end = None
 
-    def add(self, velocity_error: float, position_error: float, p_piston_pa: float, cost_bar: float) -> None:
+    def add(self, velocity_error: float, position_error: float, p_piston_pa: float, cost_bar: float,
+            rest: bool = False) -> None:
+        """One period of the window; ``rest``: the reference is at rest in it (:func:`at_rest`)."""
         self.samples += 1
         self.velocity_sq += velocity_error * velocity_error
         self.velocity_max = max(self.velocity_max, abs(velocity_error))
-        self.position_sq += position_error * position_error
+        position_sq = position_error * position_error
+        self.position_sq += position_sq
         self.position_max = max(self.position_max, abs(position_error))
+        if rest:
+            self.rest_samples += 1
+            self.rest_position_sq += position_sq
         pressure_error = p_piston_pa - PRESSURE_LIMIT_BAR * BAR  # the pressure loops' reference (chapter 7)
         self.pressure_sq += pressure_error * pressure_error
         if cost_bar > 0.0:
@@ -151,6 +173,8 @@ class EpisodeMetrics:
             "max_velocity_error_mm_s": 1e3 * self.velocity_max,
             "rms_position_error_mm": 1e3 * math.sqrt(self.position_sq / n),
             "max_position_error_mm": 1e3 * self.position_max,
+            "rms_dwell_position_error_mm": 1e3 * math.sqrt(self.rest_position_sq / max(self.rest_samples, 1)),
+            "dwell_duration_s": self.rest_samples * self.dt,
             "rms_p_piston_error_to_25bar_bar": math.sqrt(self.pressure_sq / n) / BAR,
             "time_above_limit_s": self.limit_samples * self.dt,
             "max_limit_excess_bar": self.limit_max_bar,

@@ -268,6 +268,8 @@ class Batch:
         metrics.velocity_max = m[kn.M_VELOCITY_MAX]
         metrics.position_sq = m[kn.M_POSITION_SQ]
         metrics.position_max = m[kn.M_POSITION_MAX]
+        metrics.rest_samples = int(m[kn.M_REST_SAMPLES])
+        metrics.rest_position_sq = m[kn.M_REST_POSITION_SQ]
         metrics.pressure_sq = m[kn.M_PRESSURE_SQ]
         metrics.limit_samples = int(m[kn.M_LIMIT_SAMPLES])
         metrics.limit_max_bar = m[kn.M_LIMIT_MAX]

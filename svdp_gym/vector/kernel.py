@@ -38,8 +38,8 @@ N_SENSOR_CONFIG = 12
 N_REWARD_CONFIG = 10
 # metrics: per-env running sums (EpisodeMetrics' fields)
 (M_SAMPLES, M_VELOCITY_SQ, M_VELOCITY_MAX, M_POSITION_SQ, M_POSITION_MAX, M_PRESSURE_SQ, M_LIMIT_SAMPLES,
- M_LIMIT_MAX, M_ENERGY_START_SET, M_ENERGY_END_SET) = range(10)
-N_METRICS = 10
+ M_LIMIT_MAX, M_ENERGY_START_SET, M_ENERGY_END_SET, M_REST_SAMPLES, M_REST_POSITION_SQ) = range(12)
+N_METRICS = 12
 # episode: per-env integer columns
 E_PERIOD, E_END, E_WINDOW_START, E_WINDOW_STOP, E_REF_OFFSET, E_CLIPS_TOTAL = range(6)
 N_EPISODE = 6
@@ -215,8 +215,12 @@ def agent_step(i, actions, action_repeat, substeps, state, energy, pv, tabs, wor
             m[M_SAMPLES] += 1.0
             m[M_VELOCITY_SQ] += velocity_error * velocity_error
             m[M_VELOCITY_MAX] = max(m[M_VELOCITY_MAX], abs(velocity_error))
-            m[M_POSITION_SQ] += position_error * position_error
+            position_sq = position_error * position_error
+            m[M_POSITION_SQ] += position_sq
             m[M_POSITION_MAX] = max(m[M_POSITION_MAX], abs(position_error))
+            if refs[REF_VELOCITY, offset + k] == 0.0 and refs[REF_ACCELERATION, offset + k] == 0.0:  # reward.at_rest
+                m[M_REST_SAMPLES] += 1.0
+                m[M_REST_POSITION_SQ] += position_sq
             pressure_error = p_p - _PRESSURE_REFERENCE_PA
             m[M_PRESSURE_SQ] += pressure_error * pressure_error
             if cost > 0.0:
