@@ -21,6 +21,7 @@ from svdp_gym.task.observation import INDEX, PREVIEW_STEPS, SCALES, SIZE
 
 from .controllers import BlendedController, CascadeController, Signals, SwitchedController
 from .designs import CONTROLLER_DESIGNS
+from .scheduled import FEED_FORWARD_GAINS, ScheduledController
 
 _PREVIEW_IDX = [INDEX[f"reference_velocity_preview_{k}ms"] for k in PREVIEW_STEPS]
 
@@ -145,7 +146,17 @@ _DIRECTIONS = {
     "conservative": _ALL_DIRECTIONS,
     "high_performance": _ALL_DIRECTIONS,
     "blended": tuple(d for d, sign in DIRECTION_SIGNS.items() if sign == 0),
+    "scheduled": _ALL_DIRECTIONS,
 }
+
+
+def _scheduled(direction: str, feed_forward_gain: float | None = None) -> ScheduledController:
+    clean = BlendedController() if direction == "full" else CascadeController(
+        CONTROLLER_DESIGNS[f"high_performance_{direction}"])
+    noisy = SwitchedController(CONTROLLER_DESIGNS["conservative_positive"], CONTROLLER_DESIGNS["conservative_negative"]) \
+        if direction == "full" else CascadeController(CONTROLLER_DESIGNS[f"conservative_{direction}"])
+    gain = FEED_FORWARD_GAINS[direction] if feed_forward_gain is None else feed_forward_gain
+    return ScheduledController(clean, noisy, gain)
 
 
 def available() -> list[str]:
@@ -162,6 +173,9 @@ def make(name: str, direction: str = "full", servo_limit_rad_s: float | np.ndarr
     (:class:`SwitchedController`). "blended": the section 7.4 tanh blend of the two
     high-performance sets, "full" only; ``kwargs`` go to :class:`BlendedController`
     (switching_velocity_m_s, switching_margin_m_s) or :class:`SwitchedController` (deadband_m_s).
+    "scheduled": not a thesis set, the residual agents' base (:mod:`baselines.scheduled`):
+    conservative on a noisy sensor, high-performance (the blend on "full") on a clean one,
+    plus a flow feed-forward; ``feed_forward_gain`` (default per direction) is its option.
     ``servo_limit_rad_s``: the env's servo speed limit (default nominal, see
     :meth:`BaselinePolicy.set_servo_limit`).
     """
@@ -169,7 +183,9 @@ def make(name: str, direction: str = "full", servo_limit_rad_s: float | np.ndarr
         raise ValueError(f"name must be one of {available()}, got {name!r}")
     if direction not in _DIRECTIONS[name]:
         raise ValueError(f"direction for {name!r} must be one of {_DIRECTIONS[name]}, got {direction!r}")
-    if name == "blended":
+    if name == "scheduled":
+        controller = _scheduled(direction, **kwargs)
+    elif name == "blended":
         controller = BlendedController(**kwargs)
     elif direction == "full":
         controller = SwitchedController(CONTROLLER_DESIGNS[f"{name}_positive"],

@@ -17,6 +17,9 @@ in the choice), and writes into ``agents/trained/``:
 - ``<name>/targets.md`` and ``targets.json``: :mod:`svdp_app.targets` on that report;
 - ``<name>/seeds.md``: the run's summary (every seed's validation and test aggregates).
 
+``python -m svdp_app.ship --refresh agents/trained/<name>`` runs such a report again with its own
+policies and seeds, so that it gains the metrics the suite has recorded since (:func:`refresh`).
+
 ``<name>`` defaults to ``<algo>_residual_<baseline>_<env name>`` (``<algo>_<env name>`` without
 a residual).
 """
@@ -100,6 +103,42 @@ def _reuse_test_report(run_out: Path, trial: str, name: str, spec: str, baseline
     return report
 
 
+def _write_targets(report: Mapping[str, Any], name: str, folder: Path) -> None:
+    results = targets.check(report, name)
+    table = "".join(targets.markdown(r) for r in results)
+    (folder / "targets.md").write_text(table)
+    (folder / "targets.json").write_text(json.dumps(results, indent=2))
+    print(table)
+
+
+def refresh(folder: str | Path, workers: int | None = None, progress: bool = True) -> dict:
+    """Run a shipped agent's test report (``folder/benchmark.json``) again with the same
+    policies (each seed's model included), cases and episodes per stochastic case, so that it
+    holds every metric the suite records now;
+    its ``training_seeds`` are kept and its targets rewritten. The figures it had stay the
+    same (the suite's episodes are deterministic); the returned report is the new one."""
+    folder = Path(folder)
+    path = folder / "benchmark.json"
+    if not path.is_file():
+        raise ValueError(f"folder must hold a shipped agent's benchmark.json, got {folder}")
+    old = json.loads(path.read_text())
+    seeds = old.get("training_seeds")
+    if not seeds:
+        raise ValueError(f"{path} has no training_seeds: not a report svdp_app.ship wrote")
+    specs = {name: entry["spec"] for name, entry in old["policies"].items()}
+    missing = [spec for spec in specs.values() if spec.endswith(".zip") and not Path(spec).is_file()]
+    if missing:
+        raise ValueError(f"the report's models are not on this machine: {', '.join(missing)}")
+    cases = list(old["cases"])
+    directions = sorted({case.split("/")[0] for case in cases})
+    episodes = max(len(entry["episodes"]) for entry in old["policies"]["conservative"]["cases"].values())
+    report = run_policies(specs, folder, "test", episodes, cases, workers, progress, directions)
+    report["training_seeds"] = seeds
+    bm.write_report(report, folder)
+    _write_targets(report, seeds["shipped"], folder)
+    return report
+
+
 def ship(run_out: str | Path, name: str | None = None, dest: str | Path = TRAINED_DIR, workers: int | None = None,
          episodes: int | None = None, progress: bool = True, case_globs: Sequence[str] | None = None) -> Path:
     """Copy the chosen seed's model into ``dest`` and write its reports (module docstring); the zip path.
@@ -142,25 +181,28 @@ def ship(run_out: str | Path, name: str | None = None, dest: str | Path = TRAINE
         print(bm.markdown(report))
     if (run_out / "summary.md").is_file():
         (dest / name / "seeds.md").write_text(_portable((run_out / "summary.md").read_text()))
-    results = targets.check(report, name)
-    table = "".join(targets.markdown(r) for r in results)
-    (dest / name / "targets.md").write_text(table)
-    (dest / name / "targets.json").write_text(json.dumps(results, indent=2))
-    print(table)
+    _write_targets(report, name, dest / name)
     print(f"shipped {target} (seed {trial['seed']}, validation ratio {meta['shipped']['validation_ratio']:.3f})")
     return target
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="svdp_app.ship", description=__doc__.split("\n\n")[0])
-    p.add_argument("run_out", help="the --out folder of train.py --seeds ... --ray")
+    p.add_argument("run_out", help="the --out folder of train.py --seeds ... --ray (with --refresh: a shipped "
+                                   "agent's report folder, agents/trained/<name>)")
+    p.add_argument("--refresh", action="store_true",
+                   help="run the shipped report in RUN_OUT again with its own policies and seeds (the suite's "
+                        "present metrics), keep its training seeds, rewrite its targets")
     p.add_argument("--name", default=None, help="file name of the shipped agent (default from its metadata)")
     p.add_argument("--dest", default=str(TRAINED_DIR), help="destination folder (default agents/trained)")
     p.add_argument("--workers", type=int, default=None, help="benchmark worker processes (default: all cores)")
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
     try:
-        ship(args.run_out, args.name, args.dest, args.workers, progress=not args.no_progress)
+        if args.refresh:
+            refresh(args.run_out, args.workers, progress=not args.no_progress)
+        else:
+            ship(args.run_out, args.name, args.dest, args.workers, progress=not args.no_progress)
     except (ValueError, ConfigError) as exc:
         print(f"svdp_app.ship: error: {exc}", file=sys.stderr)
         return 2

@@ -173,7 +173,7 @@ def _obs(n=1, **phys):
 
 
 def test_available_and_unknown_name():
-    assert baselines.available() == ["conservative", "high_performance", "blended"]
+    assert baselines.available() == ["conservative", "high_performance", "blended", "scheduled"]
     with pytest.raises(ValueError, match="conservative.*high_performance.*blended"):
         baselines.make("pid", "positive")
     with pytest.raises(ValueError, match="full"):

@@ -105,3 +105,37 @@ def test_the_other_seeds_stay_in_the_shipped_report_for_the_every_seed_target(tm
     [result] = targets.check(reused)  # the shipped agent is the report's only agent
     four = result["targets"]["4_every_seed_beats_conservative"]
     assert result["agent"] == "sac_x" and four["met"] is False and four["worst_seed"] == "seed_0"
+
+
+@pytest.mark.slow
+def test_refresh_runs_the_shipped_report_again_with_todays_metrics(seeds_run, tmp_path):
+    """A report from before a metric existed gains it; its figures, cases, episodes and
+    training seeds stay as they were."""
+    runs = {0: seeds_run / "seed_0", 1: seeds_run / "seed_1"}
+    (seeds_run / "summary.json").write_text(json.dumps(_summary(runs, {0: 0.9, 1: 0.7})))
+    dest = tmp_path / "trained"
+    target = ship.ship(seeds_run, dest=dest, workers=1, episodes=2, progress=False,
+                       case_globs=["positive/thesis_quintic/nominal", "positive/thesis_ramp/both"])
+    folder = dest / target.stem
+    report = json.loads((folder / "benchmark.json").read_text())
+    report["training_seeds"] = {"shipped": target.stem, "policies": {"seed_1": target.stem}}
+    for entry in report["policies"].values():  # as a report written before the dwell metric
+        for case in entry["cases"].values():
+            case["metrics"].pop("rms_dwell_position_error_mm")
+            for episode in case["episodes"]:
+                episode.pop("rms_dwell_position_error_mm")
+    (folder / "benchmark.json").write_text(json.dumps(report))
+    refreshed = ship.refresh(folder, workers=1, progress=False)
+    assert json.loads((folder / "benchmark.json").read_text()) == json.loads(json.dumps(refreshed))
+    assert refreshed["training_seeds"] == report["training_seeds"]
+    assert list(refreshed["cases"]) == list(report["cases"])
+    for name, entry in report["policies"].items():
+        for case, old in entry["cases"].items():
+            new = refreshed["policies"][name]["cases"][case]
+            assert len(new["episodes"]) == len(old["episodes"])
+            assert "rms_dwell_position_error_mm" in new["metrics"]
+            for key, stat in old["metrics"].items():
+                assert new["metrics"][key]["mean"] == stat["mean"], (name, case, key)
+    assert "5 at rest" in (folder / "targets.md").read_text()
+    with pytest.raises(ValueError, match="benchmark.json"):
+        ship.refresh(tmp_path / "nowhere")
