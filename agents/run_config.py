@@ -18,6 +18,7 @@ from .residual import observation_indices, residual_scale_vector
 from .validation_sample import validation_sample
 
 OBSERVATION_WRAPPER = "agents.residual.ObservationSubset"
+SENSOR_MIX_WRAPPER = "agents.sensor_mix.SensorMix"
 VEC_ENVS = ("batched", "dummy")
 BATCHED_BY_DEFAULT = ("ppo", "a2c")
 """Algorithms that train on the batched env unless told otherwise (``--vec-env``)."""
@@ -107,9 +108,9 @@ def _apply_residual(wrappers: list[tuple[str, dict]], env_kwargs: dict[str, Any]
                 env_kwargs.setdefault("action_repeat", int(kwargs["action_repeat"]))
         return
     if residual is not None and index is None:
-        wrappers.insert(0, (RESIDUAL_WRAPPER, {"baseline": residual, "residual_scale": 0.1,
-                                               "action_repeat": int(env_kwargs.get("action_repeat", 1))}))
-        index = 0
+        index = int(bool(wrappers) and wrappers[0][0] == SENSOR_MIX_WRAPPER)
+        wrappers.insert(index, (RESIDUAL_WRAPPER, {"baseline": residual, "residual_scale": 0.1,
+                                                   "action_repeat": int(env_kwargs.get("action_repeat", 1))}))
     if index is None:
         return
     kwargs = wrappers[index][1]
@@ -186,12 +187,16 @@ def default_vec_env(algo: str, env_id: str, wrappers: tuple[tuple[str, dict], ..
 
 
 def check_wrappers(config: RunConfig) -> None:
-    """The residual wrapper first (it needs the raw env), its kwargs and the observation keys valid."""
+    """The residual wrapper first (it needs the raw env; after the sensor mix, which remakes it),
+    its kwargs and the observation keys valid."""
     for i, (path, kwargs) in enumerate(config.env_wrapper):
         import_object(path, "env_wrapper")
+        if path == SENSOR_MIX_WRAPPER and i != 0:
+            raise ConfigError(f"env_wrapper: {SENSOR_MIX_WRAPPER} must be the first (innermost) wrapper")
         if path == RESIDUAL_WRAPPER:
-            if i != 0:
-                raise ConfigError(f"env_wrapper: {RESIDUAL_WRAPPER} must be the first (innermost) wrapper")
+            if i != int(config.env_wrapper[0][0] == SENSOR_MIX_WRAPPER):
+                raise ConfigError(f"env_wrapper: {RESIDUAL_WRAPPER} must be the first (innermost) wrapper, "
+                                  f"or the second after {SENSOR_MIX_WRAPPER}")
             if set(kwargs) - {"baseline", "residual_scale", "action_repeat"} or "baseline" not in kwargs:
                 raise ConfigError(f"env_wrapper: {RESIDUAL_WRAPPER} takes baseline, residual_scale, action_repeat; "
                                   f"got {kwargs}")

@@ -28,11 +28,24 @@ def run_condition(env_kwargs: Mapping[str, Any]) -> str:
             (True, True): "both"}[(noise, randomize)]
 
 
+def run_conditions(config: RunConfig) -> list[str]:
+    """The run's benchmark conditions: its env kwargs' one, and with the sensor mix
+    (:class:`agents.sensor_mix.SensorMix`) the same with the other sensor, clean first."""
+    own = run_condition(config.env_kwargs)
+    if not any(path == "agents.sensor_mix.SensorMix" for path, _ in config.env_wrapper):
+        return [own]
+    randomize = bool(config.env_kwargs.get("randomize"))
+    return [run_condition({"sensor_noise": False, "randomize": randomize}),
+            run_condition({"sensor_noise": True, "randomize": randomize})]
+
+
 def validation_sample(config: RunConfig) -> bm.Suite:
     """The periodic evaluation's fixed sample of the validation suite: the run's env id, the
     trajectories named in ``project.yaml`` (``validation.trajectories``) under the run's
     condition (the suite runs its non-thesis trajectories nominal and ``both`` only: a noisy
-    or randomised run gets their ``both`` case), ``validation.seeds`` seeds per stochastic case."""
+    or randomised run gets their ``both`` case), ``validation.seeds`` seeds per stochastic case.
+    A run that trains on both sensors gets the cases of both (:func:`run_conditions`);
+    ``validation.conditions`` (optional) names the conditions instead."""
     settings = config.validation
     seeds = int(settings.get("seeds", 1))
     names = list(settings.get("trajectories") or [])
@@ -46,12 +59,18 @@ def validation_sample(config: RunConfig) -> bm.Suite:
     if not names or unknown:
         raise ConfigError(f"project.yaml validation.trajectories for {config.env_id} must name some of "
                           f"{', '.join(available)}; got {names}")
-    condition = run_condition(config.env_kwargs)
+    conditions = list(settings.get("conditions") or run_conditions(config))
+    unknown = [c for c in conditions if c not in bm.CONDITIONS]
+    if unknown or len(set(conditions)) != len(conditions):
+        raise ConfigError(f"project.yaml validation.conditions must name distinct ones of {', '.join(bm.CONDITIONS)}; "
+                          f"got {conditions}")
     cases = []
     for name in names:
         of_name = {c.condition: c for c in mine if c.name.split("/")[1] == name}
-        case = of_name.get(condition) or of_name["nominal" if condition == "nominal" else "both"]
-        cases.append(case)
+        for condition in conditions:
+            case = of_name.get(condition) or of_name["nominal" if condition == "nominal" else "both"]
+            if case not in cases:
+                cases.append(case)
     return dataclasses.replace(suite, cases=tuple(cases))
 
 

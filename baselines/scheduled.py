@@ -10,10 +10,20 @@ running mean of its square (time constant 20 ms), hands over from the conservati
 (where every episode starts) to the high-performance one within 50 ms once that rms falls
 below 10 um, and back when it rises above.
 
+On a clean sensor the same figure shows the high-performance sets' other failure: on some
+randomised plants (the negative set, and the blend on it) they fall into a growing oscillation,
+1.7-4.5 um rms in the third difference, with no noise at all. On the validation suite's clean
+episodes that rms stayed above 1 um for at most 0.23 s at a stretch where nothing oscillated
+(the ramps' velocity steps) and for 2.0-2.9 s where it did; after 0.5 s above 1 um on a clean
+sensor the conservative set takes over for the rest of the episode.
+
 Either way a flow feed-forward is added to the servo command, the speed at which the piston
-pump alone delivers the reference flow, ``gain * A_p v_ref / (D_p / 2 pi)`` (table A.1's A_p
-and D_p, eq. 2.6 without leakage and compression); the thesis sets have only the velocity
-feed-forward into their velocity loop (section 7.1). The gain per direction was chosen on the
+pump alone delivers the reference flow 10 ms ahead (the observation's first velocity
+preview), ``gain * A_p v_ref(t + 10 ms) / (D_p / 2 pi)`` (table A.1's A_p and D_p, eq. 2.6
+without leakage and compression): the lead makes up for the servo's and the pressure
+build-up's lag, which the ramps' velocity steps show (validation ramps 11.1 -> 8.3 mm/s
+positive, 13.7 -> 10.3 negative against the feed-forward on v_ref(t)). The thesis sets have
+only the velocity feed-forward into their velocity loop (section 7.1). The gain per direction was chosen on the
 validation suite (docs/agents.md, "The scheduled base").
 
 This is not a thesis controller: it is the base of the residual agents
@@ -36,11 +46,16 @@ NOISE_TIME_CONSTANT_S = 0.02
 """Time constant of the running mean of the squared third difference."""
 HANDOVER_S = 0.05
 """Time the output takes to move from one set to the other."""
-FEED_FORWARD_GAINS = {"positive": 0.9, "negative": 0.9, "full": 1.0}
+OSCILLATION_THRESHOLD_M = 1e-6
+"""rms third difference above which a clean-sensor episode counts as oscillating ..."""
+OSCILLATION_HOLD_S = 0.5
+"""... once it has stayed there this long (then the conservative set runs to the episode's end)."""
+FEED_FORWARD_GAINS = {"positive": 1.0, "negative": 0.9, "full": 1.0}
 """Flow feed-forward gain per direction (1 = the piston pump's ideal flow)."""
 _FLOW_SPEED_RAD_S_PER_M_S = NOMINAL.piston_area_m2 / (NOMINAL.displacement_piston_m3_rev / (2.0 * math.pi))
-_OWN = 5
-"""State columns of the schedule: [weight of the clean set, mean square, x(k-1), x(k-2), x(k-3)]."""
+_OWN = 7
+"""State columns of the schedule: [weight of the clean set, mean square, x(k-1), x(k-2), x(k-3),
+time above the oscillation threshold, 1 once it has been held]."""
 
 
 class ScheduledController:
@@ -54,6 +69,7 @@ class ScheduledController:
         self.clean = clean
         self.noisy = noisy
         self.feed_forward_gain = float(feed_forward_gain)
+        self._sample_time_s = sample_time_s
         self._mean_rate = sample_time_s / NOISE_TIME_CONSTANT_S
         self._handover_rate = sample_time_s / HANDOVER_S
         self._split = _OWN + clean.state_size
@@ -69,7 +85,8 @@ class ScheduledController:
         """Reset ``rows`` in place: on the noisy set, the sensor taken as noisy until shown clean."""
         state[rows, 0] = 0.0
         state[rows, 1] = (2.0 * NOISE_THRESHOLD_M) ** 2
-        state[rows, 2:_OWN] = s.position[rows, None]
+        state[rows, 2:5] = s.position[rows, None]
+        state[rows, 5:_OWN] = 0.0
         clean, noisy = self._parts(state)
         self.clean.start(s, rows, clean)
         self.noisy.start(s, rows, noisy)
@@ -83,17 +100,23 @@ class ScheduledController:
         """(servo speed rad/s, spool fraction in [0, 1], next state), as the thesis sets'."""
         third_difference = s.position - 3.0 * state[:, 2] + 3.0 * state[:, 3] - state[:, 4]
         mean_square = state[:, 1] + self._mean_rate * (third_difference * third_difference - state[:, 1])
-        target = (mean_square < NOISE_THRESHOLD_M ** 2).astype(np.float64)
+        clean = mean_square < NOISE_THRESHOLD_M ** 2
+        oscillating = clean & (mean_square >= OSCILLATION_THRESHOLD_M ** 2)
+        above_s = np.where(oscillating, state[:, 5] + self._sample_time_s, 0.0)
+        latched = (state[:, 6] > 0.0) | (above_s >= OSCILLATION_HOLD_S)
+        target = (clean & ~latched).astype(np.float64)
         weight = state[:, 0] + np.clip(target - state[:, 0], -self._handover_rate, self._handover_rate)
-        clean, noisy = self._parts(state)
-        servo_clean, spool_clean, clean_next = self.clean.step(s, clean, servo_limit_rad_s)
-        servo_noisy, spool_noisy, noisy_next = self.noisy.step(s, noisy, servo_limit_rad_s)
-        feed_forward = self.feed_forward_gain * _FLOW_SPEED_RAD_S_PER_M_S * s.reference_velocity
+        clean_state, noisy_state = self._parts(state)
+        servo_clean, spool_clean, clean_next = self.clean.step(s, clean_state, servo_limit_rad_s)
+        servo_noisy, spool_noisy, noisy_next = self.noisy.step(s, noisy_state, servo_limit_rad_s)
+        ahead = s.reference_velocity_previews[:, 0] if s.reference_velocity_previews.size else s.reference_velocity
+        feed_forward = self.feed_forward_gain * _FLOW_SPEED_RAD_S_PER_M_S * ahead
         servo = weight * servo_clean + (1.0 - weight) * servo_noisy + feed_forward
         limit = NOMINAL.servo_speed_limit_rad_s if servo_limit_rad_s is None else servo_limit_rad_s
         servo = np.clip(servo, -limit, limit)
         new = np.empty_like(state)
         new[:, 0], new[:, 1] = weight, mean_square
         new[:, 2], new[:, 3], new[:, 4] = s.position, state[:, 2], state[:, 3]
+        new[:, 5], new[:, 6] = above_s, latched
         new[:, _OWN:self._split], new[:, self._split:] = clean_next, noisy_next
         return servo, weight * spool_clean + (1.0 - weight) * spool_noisy, new

@@ -59,7 +59,7 @@ def test_without_feed_forward_on_a_noisy_sensor_it_is_the_conservative_set(direc
 
 def test_feed_forward_is_the_piston_pump_flow():
     """At the first sample (conservative set only) the servo action exceeds the conservative
-    set's by gain * A_p v_ref / (D_p / 2 pi), in units of the servo limit."""
+    set's by gain * A_p v_ref(t + 10 ms) / (D_p / 2 pi), in units of the servo limit."""
     rng = np.random.default_rng(0)
     obs = rng.uniform(-0.5, 0.5, (6, len(SCALES))).astype(np.float32)
     obs[:, INDEX["position"]] = 0.3
@@ -67,7 +67,8 @@ def test_feed_forward_is_the_piston_pump_flow():
     base, _ = baselines.make("conservative", "positive").predict(obs, episode_start=starts)
     scheduled, _ = baselines.make("scheduled", "positive", feed_forward_gain=0.7).predict(obs, episode_start=starts)
     limit = baselines.make("conservative", "positive").servo_limit_rad_s
-    v_ref = obs[:, INDEX["reference_velocity"]].astype(np.float64) * SCALES[INDEX["reference_velocity"]]
+    ahead = INDEX["reference_velocity_preview_10ms"]
+    v_ref = obs[:, ahead].astype(np.float64) * SCALES[ahead]
     expected = np.clip(base[:, 0] + 0.7 * _FLOW_SPEED_RAD_S_PER_M_S * v_ref / limit, -1.0, 1.0)
     np.testing.assert_allclose(scheduled[:, 0], expected, atol=2e-6)
     np.testing.assert_array_equal(scheduled[:, 1], base[:, 1])
