@@ -19,6 +19,7 @@ import math
 from typing import Any
 
 import gymnasium as gym
+import numba
 import numpy as np
 from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
@@ -192,7 +193,13 @@ class BatchedResidualVecEnv(SvdpSB3VecEnv):
 def batched_training_env(env_id: str, n_envs: int, env_kwargs: dict[str, Any],
                          wrappers: tuple[tuple[str, dict], ...]) -> VecEnv:
     """The run's ``n_envs`` training envs on one batched env (``env_kwargs`` built by
-    :func:`agents.config.build_env_kwargs`); ConfigError if a wrapper has no batched form."""
+    :func:`agents.config.build_env_kwargs`); ConfigError if a wrapper has no batched form.
+
+    The batched env steps its envs on numba's threads (``numba.get_num_threads()``: all cores,
+    or what ``NUMBA_NUM_THREADS`` or a Ray trial's CPUs allow): PPO alternates rollouts and
+    updates, so the rollout may take every core (200k agent steps of plain PPO, 16 envs, in
+    37 s against 73 s on one thread, docs/training_speed.md). The episodes do not depend on it."""
+    threads = numba.get_num_threads()
     reason = supports_batched(env_id, wrappers)
     if reason:
         raise ConfigError(f"--vec-env batched: {reason} (use --vec-env dummy)")
@@ -200,9 +207,9 @@ def batched_training_env(env_id: str, n_envs: int, env_kwargs: dict[str, Any],
     keys = next((list(k["keys"]) for p, k in wrappers if p == OBSERVATION_WRAPPER), None)
     if residual is None:
         venv: VecEnv = SvdpSB3VecEnv(gym.make_vec(env_id, num_envs=n_envs, autoreset_mode=AutoresetMode.SAME_STEP,
-                                                  **env_kwargs))
+                                                  num_threads=threads, **env_kwargs))
         return venv if keys is None else VecObservationSubset(venv, keys)
     batch = PartialStepVectorEnv(n_envs, **{**(gym.spec(env_id).kwargs or {}), **env_kwargs},
-                                 autoreset_mode=AutoresetMode.DISABLED)
+                                 autoreset_mode=AutoresetMode.DISABLED, num_threads=threads)
     return BatchedResidualVecEnv(batch, residual["baseline"], residual.get("residual_scale", 0.1),
                                  residual.get("action_repeat", 1), keys)
