@@ -173,7 +173,7 @@ def make(name: str, direction: str = "full", servo_limit_rad_s: float | np.ndarr
     (:class:`SwitchedController`). "blended": the section 7.4 tanh blend of the two
     high-performance sets, "full" only; ``kwargs`` go to :class:`BlendedController`
     (switching_velocity_m_s, switching_margin_m_s) or :class:`SwitchedController` (deadband_m_s).
-    "scheduled": not a thesis set, the residual agents' base (:mod:`baselines.scheduled`):
+    "scheduled": not a thesis set (:mod:`baselines.scheduled`), reported beside them:
     conservative on a noisy sensor, high-performance (the blend on "full") on a clean one,
     plus a flow feed-forward; ``feed_forward_gain`` (default per direction) is its option.
     ``servo_limit_rad_s``: the env's servo speed limit (default nominal, see

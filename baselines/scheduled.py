@@ -3,8 +3,8 @@
 The high-performance sets are the better ones on a clean sensor and fall into a limit cycle
 on a noisy one (docs/hp_noise.md); the conservative sets are the robust ones. Which sensor
 an episode has shows in the measured position itself: its third difference over 1 ms
-samples is below 0.2 um rms on every clean validation episode (some 5 um at the ramps'
-velocity steps and on the randomised negative plant) and about sqrt(20) times the noise
+samples is below 0.5 um rms on every clean validation episode that does not oscillate (its
+running mean reaches some 5 um at the ramps' velocity steps) and about sqrt(20) times the noise
 std, 43 um, with the calibrated sensor (section 8.2). :class:`ScheduledController` keeps a
 running mean of its square (time constant 20 ms), hands over from the conservative set
 (where every episode starts) to the high-performance one within 50 ms once that rms falls
@@ -23,11 +23,11 @@ preview), ``gain * A_p v_ref(t + 10 ms) / (D_p / 2 pi)`` (table A.1's A_p and D_
 without leakage and compression): the lead makes up for the servo's and the pressure
 build-up's lag, which the ramps' velocity steps show (validation ramps 11.1 -> 8.3 mm/s
 positive, 13.7 -> 10.3 negative against the feed-forward on v_ref(t)). The thesis sets have
-only the velocity feed-forward into their velocity loop (section 7.1). The gain per direction was chosen on the
-validation suite (docs/agents.md, "The scheduled base").
+only the velocity feed-forward into their velocity loop (section 7.1). The gain per
+direction was chosen on the validation suite (docs/agents.md, "The scheduled base").
 
-This is not a thesis controller: it is the base of the residual agents
-(``agents/hyperparams``) and is reported beside the thesis sets, never in place of them.
+This is not a thesis controller: it is reported beside the thesis sets, never in place of
+them, and is a base for residual RL (``train.py --residual scheduled``).
 """
 from __future__ import annotations
 

@@ -46,7 +46,7 @@ def parser(prog: str = PROG) -> argparse.ArgumentParser:
                     help="training envs: one batched env (svdp_gym.vector) or N single envs in a DummyVecEnv; the "
                          "same episodes (default: batched for ppo / a2c, dummy for sac / td3)")
     tr.add_argument("--residual", default=None, metavar="BASELINE",
-                    help="residual RL on this baseline (conservative, high_performance, blended); 'none' disables "
+                    help="residual RL on this baseline (conservative, high_performance, blended, scheduled); 'none' disables "
                          "a residual set in the YAML")
     tr.add_argument("--residual-scale", type=float, nargs="+", default=None,
                     help="residual scale, one value or one per action dimension (default: YAML)")
@@ -66,7 +66,7 @@ def parser(prog: str = PROG) -> argparse.ArgumentParser:
     be = p.add_argument_group("benchmark and the suites (the suite options also apply to --compare, the report "
                               "after training and the suites of --seeds / --sweep)")
     be.add_argument("--benchmark", nargs="+", default=None, metavar="POLICY",
-                    help="run the benchmark suite on these baselines (conservative, high_performance, blended) "
+                    help="run the benchmark suite on these baselines (conservative, high_performance, blended, scheduled) "
                          "and/or saved agent paths (no training); with an agent, only the ids of the agents run")
     be.add_argument("--all-ids", action="store_true",
                     help="with --benchmark: every id's cases, also those the agents were not trained for (n/a)")

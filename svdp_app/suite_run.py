@@ -112,7 +112,7 @@ def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="svdp_app.suite_run", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--benchmark", nargs="+", required=True, metavar="POLICY",
-                   help="baseline names (conservative, high_performance, blended) and/or saved agent paths")
+                   help="baseline names (conservative, high_performance, blended, scheduled) and/or saved agent paths")
     p.add_argument("--suite", choices=bm.SUITES, default="test",
                    help="test (reported figures only) or validation (selection and tuning); default test")
     p.add_argument("--suite-episodes", type=int, default=None, metavar="N",
