@@ -57,6 +57,7 @@ ZOO_KEYS = ("n_timesteps", "n_envs", "normalize", "env_wrapper", "callback", "fr
 ``policy_kwargs`` included) go to the SB3 constructor."""
 UNSUPPORTED_ZOO_KEYS = ("vec_env_wrapper", "monitor_kwargs", "replay_buffer_class")
 RESIDUAL_WRAPPER = "agents.residual.ResidualWrapper"
+SENSOR_MIX_WRAPPER = "agents.sensor_mix.SensorMix"
 DEFAULT_ALGO = "sac"
 DEFAULT_ENV = ENV_ID_OF["positive"]
 TRAINING_ONLY_KWARGS = ("reward", "action_repeat", "trajectory")

@@ -11,14 +11,13 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any, Sequence
 
-from .config import (RESIDUAL_WRAPPER, ZOO_KEYS, ConfigError, build_env_kwargs, check_baseline, check_env,
-                     class_entries, direction_of, env_name, import_object, load_hyperparams, load_project_settings,
-                     supports_batched)
+from .config import (RESIDUAL_WRAPPER, SENSOR_MIX_WRAPPER, ZOO_KEYS, ConfigError, build_env_kwargs, check_baseline,
+                     check_env, class_entries, direction_of, env_name, import_object, load_hyperparams,
+                     load_project_settings, supports_batched)
 from .residual import observation_indices, residual_scale_vector
 from .validation_sample import validation_sample
 
 OBSERVATION_WRAPPER = "agents.residual.ObservationSubset"
-SENSOR_MIX_WRAPPER = "agents.sensor_mix.SensorMix"
 VEC_ENVS = ("batched", "dummy")
 BATCHED_BY_DEFAULT = ("ppo", "a2c")
 """Algorithms that train on the batched env unless told otherwise (``--vec-env``)."""

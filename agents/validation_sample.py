@@ -14,7 +14,7 @@ import numpy as np
 import baselines
 from svdp_gym import protocol as bm
 
-from .config import ConfigError
+from .config import SENSOR_MIX_WRAPPER, ConfigError
 
 if TYPE_CHECKING:
     from .run_config import RunConfig
@@ -32,7 +32,7 @@ def run_conditions(config: RunConfig) -> list[str]:
     """The run's benchmark conditions: its env kwargs' one, and with the sensor mix
     (:class:`agents.sensor_mix.SensorMix`) the same with the other sensor, clean first."""
     own = run_condition(config.env_kwargs)
-    if not any(path == "agents.sensor_mix.SensorMix" for path, _ in config.env_wrapper):
+    if not any(path == SENSOR_MIX_WRAPPER for path, _ in config.env_wrapper):
         return [own]
     randomize = bool(config.env_kwargs.get("randomize"))
     return [run_condition({"sensor_noise": False, "randomize": randomize}),

@@ -17,7 +17,6 @@ import time
 
 import gymnasium as gym
 import numba
-import numpy as np
 from gymnasium.vector import AutoresetMode
 
 from agents.config import algo_class, build_env_kwargs

@@ -114,9 +114,9 @@ def _write_targets(report: Mapping[str, Any], name: str, folder: Path) -> None:
 def refresh(folder: str | Path, workers: int | None = None, progress: bool = True) -> dict:
     """Run a shipped agent's test report (``folder/benchmark.json``) again with the same
     policies (each seed's model included), cases and episodes per stochastic case, so that it
-    holds every metric the suite records now;
-    its ``training_seeds`` are kept and its targets rewritten. The figures it had stay the
-    same (the suite's episodes are deterministic); the returned report is the new one."""
+    holds every metric the suite records now; its ``training_seeds`` are kept and its targets
+    rewritten. The figures it had stay the same (the suite's episodes are deterministic); the
+    returned report is the new one."""
     folder = Path(folder)
     path = folder / "benchmark.json"
     if not path.is_file():
