@@ -43,10 +43,13 @@ class SensorMix(gym.Wrapper):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         if seed is not None:
             self._draw, _ = seeding.np_random(seed)
-            for offset, env in enumerate(self._envs.values()):
-                env.reset(seed=seed + offset)
         self.env = self._envs[bool(self._draw.random() < self.noisy_fraction)]
-        return self.env.reset(options=options)
+        if seed is None:
+            return self.env.reset(options=options)
+        envs = list(self._envs.values())
+        idle = envs[1 - envs.index(self.env)]
+        idle.reset(seed=seed + envs.index(idle))  # seeds the idle twin's generator for its later episodes
+        return self.env.reset(seed=seed + envs.index(self.env), options=options)
 
     def close(self) -> None:
         for env in self._envs.values():

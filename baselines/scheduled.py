@@ -31,14 +31,13 @@ them, and is a base for residual RL (``train.py --residual scheduled``).
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from svdp_gym.constants import CONTROL_PERIOD_S
 from svdp_gym.plant.parameters import NOMINAL
 
 from .controllers import ServoLimit, Signals
+from .designs import ACTIVE_DAMPING_FLOW_GAIN_M3_RAD, PISTON_AREA_M2
 
 NOISE_THRESHOLD_M = 10e-6
 """rms third difference of the measured position above which the sensor counts as noisy."""
@@ -52,7 +51,8 @@ OSCILLATION_HOLD_S = 0.5
 """... once it has stayed there this long (then the conservative set runs to the episode's end)."""
 FEED_FORWARD_GAINS = {"positive": 1.0, "negative": 0.9, "full": 1.0}
 """Flow feed-forward gain per direction (1 = the piston pump's ideal flow)."""
-_FLOW_SPEED_RAD_S_PER_M_S = NOMINAL.piston_area_m2 / (NOMINAL.displacement_piston_m3_rev / (2.0 * math.pi))
+_FLOW_SPEED_RAD_S_PER_M_S = PISTON_AREA_M2 / ACTIVE_DAMPING_FLOW_GAIN_M3_RAD
+"""A_p / K_q: servo speed per m/s of piston velocity at the piston pump's ideal flow."""
 _OWN = 7
 """State columns of the schedule: [weight of the clean set, mean square, x(k-1), x(k-2), x(k-3),
 time above the oscillation threshold, 1 once it has been held]."""
